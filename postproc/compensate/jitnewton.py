@@ -111,18 +111,11 @@ def kernel_ready() -> bool:
 def available() -> bool:
     """True when the compiled path can be used (numba importable, not disabled, and the
     run inside ``run_size`` large enough to pay for it)."""
-    global _FAILED
+    from postproc.jit import numba_enabled
+
     if _RUN_POSES is not None and _RUN_POSES < JIT_MIN_POSES:
         return False
-    if _FAILED or os.environ.get("POSTPROC_NUMBA", "1").strip().lower() in ("0", "no",
-                                                                            "false", "off"):
-        return False
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        _FAILED = True
-        return False
-    return True
+    return not _FAILED and numba_enabled()
 
 
 def _kernel():

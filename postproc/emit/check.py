@@ -205,10 +205,39 @@ _COMMENT_SEMI = re.compile(rb";[^\n]*")
 _HH_SKIP = re.compile(rb"(?m)^(\s*\d+\s+)?(?:CC |BLK FORM|BEGIN PGM|END PGM|CYCL DEF|PLANE|"
                       rb"FUNCTION)[^\n]*")
 _ISO_SKIP = re.compile(rb"(?m)^(\s*N\d+\s+)?(?:[^\n]*G68\.2|O\d|%|[^\n]*CYCLE\d)[^\n]*")
+# literal pieces of the two patterns: only lines holding one can match
+_HH_KEYS = (b"CC ", b"BLK FORM", b"BEGIN PGM", b"END PGM", b"CYCL DEF", b"PLANE", b"FUNCTION")
+_ISO_KEYS = (b"G68.2", b"O", b"%", b"CYCLE")
 _HH_TOOL = re.compile(rb"(?m)TOOL (?:CALL|DEF) +(\d+)")
 _HH_DWELL = re.compile(rb"(?m)DWELL(?: TIME)? *([+-]?\d+\.?\d*)")
-_PLANE_OPEN = re.compile(rb"PLANE SPATIAL|G68\.2|CYCLE800\(")
-_PLANE_CLOSE = re.compile(rb"PLANE RESET|G69|CYCLE800\(1,\"\",0,57,0,0,0,0,0,")
+# a tilted work plane opens / closes at these (literal) words
+_PLANE_OPEN_KEYS = (b"PLANE SPATIAL", b"G68.2", b"CYCLE800(")
+_PLANE_CLOSE_KEYS = (b"PLANE RESET", b"G69", b'CYCLE800(1,"",0,57,0,0,0,0,0,')
+
+
+def _find_all(body: bytes | bytearray, keys: tuple[bytes, ...]) -> list[int]:
+    """Sorted offsets of every occurrence of each of ``keys`` in ``body``."""
+    hits = []
+    for key in keys:
+        at = body.find(key)
+        while at >= 0:
+            hits.append(at)
+            at = body.find(key, at + len(key))
+    return sorted(hits)
+
+
+def _lines_with(body: bytearray, newlines: np.ndarray, keys: tuple[bytes, ...]
+                ) -> list[tuple[int, int]]:
+    """(first, last) byte offsets (line start, its line end) of the lines of ``body`` that
+    hold one of ``keys``, in order; ``newlines`` the offsets of its line ends."""
+    hits = _find_all(body, keys)
+    if not hits:
+        return []
+    rows = np.unique(np.searchsorted(newlines, hits))
+    starts = np.where(rows > 0, newlines[np.maximum(rows - 1, 0)] + 1, 0)
+    ends = np.where(rows < newlines.size, newlines[np.minimum(rows, newlines.size - 1)],
+                    len(body))
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 @dataclass(frozen=True)
@@ -267,32 +296,33 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
                 out.append(Violation(*line_of(at), "a value that is not a finite number"))
                 break
             at = lower.find(token, at + 1)
-    lines_total = body.count(b"\n") + 1
+    newlines = np.flatnonzero(np.frombuffer(body, dtype=np.uint8) == 10)
+    lines_total = newlines.size + 1
     plane = np.zeros(0, dtype=bool)
-    opens = [body.count(b"\n", 0, m.start()) for m in _PLANE_OPEN.finditer(body)]
-    closes = [body.count(b"\n", 0, m.start()) for m in _PLANE_CLOSE.finditer(body)]
-    if opens:  # lines inside a tilted work plane: X Y Z are in the plane's frame
+    opens = np.searchsorted(newlines, _find_all(body, _PLANE_OPEN_KEYS))
+    closes = np.searchsorted(newlines, _find_all(body, _PLANE_CLOSE_KEYS))
+    if opens.size:  # lines inside a tilted work plane: X Y Z are in the plane's frame
         state = np.zeros(lines_total + 1, dtype=np.int64)
-        for row in opens:
-            state[row] += 1
-        for row in closes:
-            state[row] -= 2 if row in opens else 1
+        np.add.at(state, opens, 1)
+        both = np.isin(closes, opens)
+        np.add.at(state, closes, np.where(both, -2, -1))
         plane = np.cumsum(state)[:lines_total] > 0
     body = bytearray(body)
     skip = _HH_SKIP if heidenhain else _ISO_SKIP
-    for m in skip.finditer(body):  # lines whose words are not positions or ranges
-        first = body.rfind(b"\n", 0, m.start()) + 1
-        last = body.find(b"\n", m.end())
-        last = len(body) if last < 0 else last
+    for first, last in _lines_with(body, newlines, _HH_KEYS if heidenhain else _ISO_KEYS):
+        m = skip.match(body, first, last)  # a line whose words are not positions or ranges
+        if m is None:
+            continue
         lead = re.match(rb"\s*N?\d*\s*", bytes(body[first:last]))
         keep = first + (lead.end() if lead and not heidenhain else 0)
         body[keep:last] = b" " * (last - keep)
-    for prefix in (b"=DC(", b"=ACP(", b"=ACN(", b"=AC(", b"=IC("):  # Sinumerik B=DC(10.)
+    for prefix in (b"=DC(", b"=ACP(", b"=ACN(", b"=AC(", b"=IC(") if b"=" in body else ():
+        # Sinumerik B=DC(10.)
         at = body.find(prefix)
         while at >= 0:
             body[at:at + len(prefix)] = b"\x01" * len(prefix)
             at = body.find(prefix, at + len(prefix))
-    words = _scan_chunks(bytes(body))
+    words = scan_words(bytes(body))
     if words is None:
         return out, {}
     starts, letters, values, row, digits = words
@@ -319,81 +349,127 @@ WIDTH = 16  # characters of a number read; longer numbers are out of every range
 _POW10 = 10.0 ** np.arange(-WIDTH, WIDTH + 1)  # 10**p for p in [-WIDTH, WIDTH]
 
 
-CHUNK = 1 << 20  # bytes scanned at once (the (W, WIDTH) arrays stay small)
+SCAN_JIT_MIN_BYTES = 16 << 20  # programs from this size are scanned by the numba kernel
+_SCAN_KERNEL = None
+
+
+def scan_words(body: bytes):
+    """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more by the numba
+    kernel of ``_scankernel.py`` (the same words and bits; below that size numba's import
+    costs more than it saves: docs/performance.md), unless ``POSTPROC_NUMBA=0`` or numba
+    cannot be loaded."""
+    global _SCAN_KERNEL
+    if len(body) >= SCAN_JIT_MIN_BYTES and _SCAN_KERNEL is not False:
+        from postproc.jit import numba_enabled
+
+        if numba_enabled():
+            try:
+                from postproc.emit._scankernel import scan
+
+                _SCAN_KERNEL = scan
+            except Exception:  # noqa: BLE001 - numba missing or broken: the numpy path
+                _SCAN_KERNEL = False
+        if _SCAN_KERNEL:
+            return _scan_with_kernel(body)
+    return _scan_chunks(body)
+
+
+def _scan_with_kernel(body: bytes):
+    b = np.frombuffer(body, dtype=np.uint8)
+    count, starts, letters, values, rows, lengths = _SCAN_KERNEL(b, _POW10, _CLASS)
+    if count == 0:
+        return None
+    return (starts[:count].copy(), letters[:count].copy(), values[:count].copy(),
+            rows[:count].copy(), lengths[:count].copy())
+
+
+# byte classes of the scan (one table lookup per byte)
+_DIGIT, _POINT, _UPPER, _NAME, _FILLER = 1, 2, 4, 8, 16
+_CLASS = np.zeros(256, dtype=np.uint8)
+_CLASS[48:58] = _DIGIT | _NAME
+_CLASS[46] = _POINT | _NAME
+_CLASS[65:91] = _UPPER | _NAME
+_CLASS[97:123] = _NAME
+_CLASS[95] = _NAME
+_CLASS[1] = _FILLER
 
 
 def _scan_chunks(body: bytes):
-    """``_scan_words`` over ~1 MB pieces cut at line ends, joined (positions and rows of
-    the whole text)."""
-    parts = []
-    start, row0 = 0, 0
-    while start < len(body):
-        stop = body.find(b"\n", min(start + CHUNK, len(body)))
-        stop = len(body) if stop < 0 else stop + 1
-        piece = np.frombuffer(body, dtype=np.uint8, count=stop - start, offset=start)
-        words = _scan_words(piece)
-        if words is not None:
-            starts, letters, values, rows, lengths = words
-            parts.append((starts + start, letters, values, rows + row0, lengths))
-        row0 += int(np.count_nonzero(piece == 10))
-        start = stop
-    if not parts:
-        return None
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+    """Every address word of the program bytes ``body`` (comments blanked, 0x01 filler
+    after a Sinumerik modulo prefix): (starts, letters, values, rows, lengths) over the W
+    words, or None. A word: an upper-case letter not preceded by a letter, digit, ``_`` or
+    ``.``, then (after any filler) a decimal number: optional sign, digits and points.
 
-
-def _scan_words(b: np.ndarray):
-    """Every address word of the program bytes ``b`` (comments blanked, 0x01 filler after
-    a Sinumerik modulo prefix) at once: (starts, letters, values, rows, lengths) over the
-    W words, or None. A word: an upper-case letter not preceded by a letter, digit, ``_``
-    or ``.``, then a decimal number (optional sign, digits, one point)."""
+    Whole-text passes over the bytes (one class lookup per byte) find the words; the
+    numbers are read as integers digit by digit over the (W, width) table of their bytes
+    (``_read_numbers``), one column at a time."""
+    b = np.frombuffer(body, dtype=np.uint8)
     n = b.size
-    if n == 0:
+    if n < 2:
         return None
-    digit = (b >= 48) & (b <= 57)
-    upper = (b >= 65) & (b <= 90)
-    alnum = digit | upper | ((b >= 97) & (b <= 122)) | (b == 95) | (b == 46)
-    prev_ok = np.ones(n, dtype=bool)
-    prev_ok[1:] = ~alnum[:-1]
-    idx = np.arange(n)
-    filler = b == 1
-    # first index at or after i that is not filler
-    nxt = np.where(filler, n, idx)
-    nxt = np.minimum.accumulate(nxt[::-1])[::-1]
-    cand = np.flatnonzero(upper & prev_ok)
-    cand = cand[cand + 1 < n]
+    cls = _CLASS[b]
+    numch = (cls & (_DIGIT | _POINT)) != 0
+    start_ok = (cls & _UPPER) != 0
+    start_ok[1:] &= (cls[:-1] & _NAME) == 0
+    start_ok[-1] = False
+    cand = np.flatnonzero(start_ok)
     if cand.size == 0:
         return None
-    first = nxt[cand + 1]
-    first = np.minimum(first, n - 1)
-    sign = (b[first] == 43) | (b[first] == 45)
+    first = cand + 1
+    if (cls & _FILLER).any():  # skip the 0x01 run after a letter (a blanked =AC( prefix)
+        idx = np.arange(n, dtype=np.int64)
+        filler = (cls & _FILLER) != 0
+        nxt = np.minimum.accumulate(np.where(filler, n - 1, idx)[::-1])[::-1]
+        first = nxt[first]
+    lead = b[first]
+    sign = (lead == 43) | (lead == 45)
     body_start = np.minimum(first + sign, n - 1)
-    numch = digit | (b == 46)
-    ok = numch[body_start] & (first < n)
+    ok = numch[body_start]
     cand, first, sign, body_start = cand[ok], first[ok], sign[ok], body_start[ok]
     if cand.size == 0:
         return None
-    stop = np.where(numch, n, idx)
-    stop = np.minimum.accumulate(stop[::-1])[::-1]  # first non-number char at/after i
-    end = stop[body_start]
+    negative = sign & (b[first] == 45)
+    # end of each number: the first byte after body_start that is not a digit or point
+    run_end = np.flatnonzero(numch[:-1] & ~numch[1:]) + 1
+    if numch[-1]:
+        run_end = np.append(run_end, n)
+    end = run_end[np.searchsorted(run_end, body_start, side="right")]
     length = end - body_start
-    offs = np.arange(WIDTH)
-    pos = np.minimum(body_start[:, None] + offs[None, :], n - 1)
-    inside = offs[None, :] < np.minimum(length, WIDTH)[:, None]
-    chars = np.where(inside, b[pos], 0)
-    is_dot = chars == 46
-    dot = np.where(is_dot.any(axis=1), np.argmax(is_dot, axis=1), np.minimum(length, WIDTH))
-    is_digit = inside & (chars >= 48) & (chars <= 57)
-    power = np.where(offs[None, :] < dot[:, None], dot[:, None] - offs[None, :] - 1,
-                     dot[:, None] - offs[None, :])
-    scale = _POW10[np.clip(power, -WIDTH, WIDTH) + WIDTH]
-    value = np.einsum("ij,ij->i", np.where(is_digit, chars - 48, 0).astype(float), scale)
-    value = np.where(length > WIDTH, np.inf, value)
-    has_digit = is_digit.any(axis=1)
-    value = np.where(has_digit, value, np.nan)
-    value = np.where(sign & (b[first] == 45), -value, value)
-    rows = np.cumsum(b == 10)[cand]
+    value = _read_numbers(b, body_start, length)
+    value = np.where(negative, -value, value)
+    rows = np.searchsorted(np.flatnonzero(b == 10), cand)
     return cand, b[cand], value, rows, length + sign
+
+
+def _read_numbers(b: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Unsigned numbers (W,) of ``length[i]`` digits and points from ``b[start[i]]``:
+    the digits read as one integer, divided by 10 to the number of digits after the first
+    point (a second point is skipped, as a digit-less number is NaN and one longer than
+    WIDTH characters inf). Up to 15 significant digits the result is the correctly rounded
+    decimal (one exact integer, one division), what ``float()`` gives."""
+    w = start.size
+    value = np.full(w, np.nan)
+    if w == 0:
+        return value
+    width = int(min(length.max(), WIDTH))
+    padded = np.concatenate([b, np.zeros(width, dtype=np.uint8)])
+    table = np.lib.stride_tricks.sliding_window_view(padded, width)[start].T  # (width, W)
+    mantissa = np.zeros(w, dtype=np.int64)
+    after = np.zeros(w, dtype=np.int64)  # digits after the first point
+    seen_point = np.zeros(w, dtype=bool)
+    digits = np.zeros(w, dtype=np.int64)
+    for col in range(width):
+        c = table[col]
+        inside = col < length
+        d = c.astype(np.int64) - 48
+        is_digit = inside & (d >= 0) & (d <= 9)
+        mantissa = np.where(is_digit, mantissa * 10 + d, mantissa)
+        digits += is_digit
+        after += is_digit & seen_point
+        seen_point |= inside & (c == 46)
+    value = mantissa / _POW10[np.clip(after, 0, WIDTH) + WIDTH]
+    value = np.where(digits > 0, value, np.nan)
+    return np.where(length > WIDTH, np.inf, value)
 
 
 def _word_violations(machine, letters, values, row, word, digits, plane) -> list[Violation]:
@@ -419,10 +495,12 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
         dwell = np.zeros_like(word)
     # feeds: G94 mm/min up to the rapid or the largest feed; G93 inverse time
     feed = char["F"] & ~dwell
-    mode = np.where(char["G"] & (values == 93), 1, np.where(char["G"] & (values == 94), 0, -1))
-    marks = np.where(mode >= 0, np.arange(mode.size), -1)
-    last = np.maximum.accumulate(marks)
-    inverse = np.where(last >= 0, mode[np.maximum(last, 0)] == 1, False)
+    modal = np.flatnonzero(char["G"] & ((values == 93) | (values == 94)))  # G93 / G94 words
+    inverse = np.zeros(letters.size, dtype=bool)
+    if modal.size:
+        feeds = np.flatnonzero(feed)
+        before = np.searchsorted(modal, feeds, side="right") - 1
+        inverse[feeds] = (before >= 0) & (values[modal[np.maximum(before, 0)]] == 93)
     top = max(ctrl.max_feed, ctrl.rapid_feed) * (1 + 1e-9) + 1.0
     inv_top = (ctrl.max_inverse_feed or MAX_INVERSE_FEED) * (1 + 1e-9) + 1e-3
     report(feed & ~inverse & ~((values > 0) & (values <= top)),
@@ -434,8 +512,10 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
            lambda i: f"S{_shown(values[i])} is outside the spindle speed range 0.."
            f"{ctrl.max_spindle_speed:g} rpm ([controller] max_spindle_speed)")
     for c in "THD":
-        report(char[c] & ~((values >= 0) & (values <= ctrl.max_tool_number)
-                           & (values == np.round(values))),
+        whole = np.ones(letters.size, dtype=bool)
+        at = np.flatnonzero(char[c])
+        whole[at] = values[at] == np.round(values[at])
+        report(char[c] & ~((values >= 0) & (values <= ctrl.max_tool_number) & whole),
                lambda i, c=c: f"{c}{_shown(values[i])} is outside the tool / offset numbers"
                f" 0..{ctrl.max_tool_number} ([controller] max_tool_number)")
     report(char["N"] & ~((values >= 0) & (values <= 99_999_999)),

@@ -9,6 +9,7 @@ written; the ``*_rad`` helpers give radians for the kinematics.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Annotated, Literal
 
@@ -218,6 +219,16 @@ class Chains(_Strict):
 
 def _frame(z: np.ndarray, x: np.ndarray | None) -> np.ndarray:
     """(3,3) rotation whose third column is ``z`` (and first ``x`` when given)."""
+    return _frame_of(tuple(float(c) for c in z),
+                     None if x is None else tuple(float(c) for c in x)).copy()
+
+
+@functools.lru_cache(maxsize=1024)
+def _frame_of(z: tuple[float, ...], x: tuple[float, ...] | None) -> np.ndarray:
+    """``_frame`` of plain tuples, computed once per distinct mount (profiles are frozen;
+    the transition planner and the emitter's per-move FK ask for the same frames)."""
+    z = np.array(z, dtype=float)
+    x = None if x is None else np.array(x, dtype=float)
     z = z / np.linalg.norm(z)
     if x is None:
         helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -324,4 +335,10 @@ class Machine(_Strict):
     @property
     def twists(self) -> np.ndarray:
         """(k, 6) twists ``(v, w)`` in output order (base frame, joints at zero)."""
-        return np.array([a.twist for a in self.axes])
+        return _twists_of(self.axes).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _twists_of(axes: tuple[Axis, ...]) -> np.ndarray:
+    """``Machine.twists`` of a (frozen, hashable) axis tuple, computed once."""
+    return np.array([a.twist for a in axes])

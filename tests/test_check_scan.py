@@ -1,0 +1,108 @@
+"""The program check's word scan: the numba kernel (large programs) and the numpy path
+give the same words and bits, and both read numbers as Python's float() does."""
+
+from __future__ import annotations
+
+import random
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from postproc.emit import check
+from postproc.machine import load_machine
+
+GOLDEN = sorted(Path(__file__).parent.glob("golden/*/expected.*"))
+ALPHABET = "XYZABCFSTHDNG0123456789.-+ \n(;)=nanifNAN\x01\x07%O"
+
+
+def corrupted(text: str, rng: random.Random, edits: int = 6) -> str:
+    chars = list(text)
+    for _ in range(edits):
+        chars[rng.randrange(len(chars))] = rng.choice(ALPHABET)
+    return "".join(chars)
+
+
+def bodies() -> list[bytes]:
+    rng = random.Random(7)
+    out = []
+    for path in GOLDEN:
+        text = path.read_text()
+        out.append(text.encode())
+        out += [corrupted(text, rng).encode() for _ in range(8)]
+    out += [b"", b"X", b"X-", b"X\x01\x01", b"X+.", b"X1.2.3 Y-.5 Z12345678901234567 F.",
+            b"A\x01\x01-1.5\nB1", b"G1X1Y2", b"x1 _X2 .X3 9X4 X5"]
+    return out
+
+
+def test_the_golden_programs_are_there():
+    assert len(GOLDEN) >= 30
+
+
+def test_kernel_and_numpy_paths_give_the_same_words():
+    pytest.importorskip("numba")
+    from postproc.emit._scankernel import scan
+
+    check._SCAN_KERNEL = scan
+    for body in bodies():
+        numpy_path = check._scan_chunks(body)
+        kernel_path = check._scan_with_kernel(body)
+        if numpy_path is None:
+            assert kernel_path is None, body[:60]
+            continue
+        assert kernel_path is not None, body[:60]
+        for name, a, b in zip(("starts", "letters", "values", "rows", "lengths"),
+                              numpy_path, kernel_path, strict=True):
+            assert a.dtype.kind == b.dtype.kind, name
+            assert np.array_equal(a, b, equal_nan=name == "values"), (name, body[:80])
+
+
+def test_numbers_are_read_as_float_reads_them():
+    rng = np.random.default_rng(3)
+    values = np.concatenate([rng.uniform(-2000, 2000, 2000),
+                             [0.0, -0.0, 1e-6, 99999999.999, 123456789012.345]])
+    words = [f"X{v:.{int(d)}f}" for v, d in zip(values, rng.integers(0, 7, values.size),
+                                                strict=True)]
+    body = " ".join(words).encode()
+    expected = np.array([float(w[1:]) for w in words])
+    for path in ("numpy", "kernel"):
+        if path == "kernel":
+            pytest.importorskip("numba")
+            from postproc.emit._scankernel import scan
+
+            check._SCAN_KERNEL = scan
+            got = check._scan_with_kernel(body)
+        else:
+            got = check._scan_chunks(body)
+        assert np.array_equal(got[2], expected), path  # bit for bit, up to 15 digits
+
+
+def test_a_large_program_is_scanned_by_the_kernel_with_the_same_verdict(monkeypatch):
+    """scan_program above SCAN_JIT_MIN_BYTES (here lowered to 0) reports what the numpy
+    path reports, violations and axis ranges."""
+    pytest.importorskip("numba")
+    rng = random.Random(11)
+    for path in GOLDEN[::4]:
+        machine = load_machine(path.parent / "machine.toml")
+        text = corrupted(path.read_text(), rng, edits=3)
+        monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 1 << 40)
+        numpy_found, numpy_ranges = check.scan_program(text, machine)
+        monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 0)
+        kernel_found, kernel_ranges = check.scan_program(text, machine)
+        assert kernel_found == numpy_found, path
+        assert kernel_ranges == numpy_ranges, path
+
+
+def test_plane_and_skip_lines_are_found_by_their_literals():
+    """The literal keys stand for every line the skip patterns can match."""
+    for pattern, keys in ((check._HH_SKIP, check._HH_KEYS), (check._ISO_SKIP, check._ISO_KEYS)):
+        for path in GOLDEN:
+            body = path.read_bytes()
+            matched = {body.count(b"\n", 0, m.start() + len(re.match(rb"\s*", body[m.start():])
+                                                                .group(0)))
+                       for m in pattern.finditer(body)}
+            newlines = np.flatnonzero(np.frombuffer(body, dtype=np.uint8) == 10)
+            candidates = {int(np.searchsorted(newlines, first))
+                          for first, _ in check._lines_with(bytearray(body), newlines, keys)}
+            assert matched <= candidates, path
