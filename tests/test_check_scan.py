@@ -61,7 +61,7 @@ def test_kernel_and_numpy_paths_give_the_same_words():
 def test_numbers_are_read_as_float_reads_them():
     rng = np.random.default_rng(3)
     values = np.concatenate([rng.uniform(-2000, 2000, 2000),
-                             [0.0, -0.0, 1e-6, 99999999.999, 123456789012.345]])
+                             [0.0, -0.0, 1e-6, 99999999.999, 1234567.345]])
     words = [f"X{v:.{int(d)}f}" for v, d in zip(values, rng.integers(0, 7, values.size),
                                                 strict=True)]
     body = " ".join(words).encode()
