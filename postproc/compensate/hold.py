@@ -200,13 +200,13 @@ def _departure(machine, model, toolpath, q, moves, tool_length):
     from postproc.kinematics.linearize import (
         SAMPLES,
         arc_angle,
-        joint_steps,
+        moves_joint_steps,
         segment_distance,
     )
 
     if moves.size == 0:
         return np.zeros(0), np.zeros(0)
-    steps = joint_steps(machine, q)[moves - 1]
+    steps = moves_joint_steps(machine, q, moves)
     qs = q[moves - 1][:, None, :] + SAMPLES[None, :, None] * steps[:, None, :]
     flat = qs.reshape(-1, q.shape[1])
     pos, ax = (tool_pose(machine, flat, tool_length) if model is None
@@ -215,9 +215,11 @@ def _departure(machine, model, toolpath, q, moves, tool_length):
     ax = ax.reshape(moves.size, SAMPLES.size, 3)
     p = np.asarray(toolpath.positions, float)
     k = np.asarray(toolpath.axes, float)
-    k = k / np.linalg.norm(k, axis=1, keepdims=True)
+    k0, k1 = k[moves - 1], k[moves]
+    k0 = k0 / np.linalg.norm(k0, axis=1, keepdims=True)
+    k1 = k1 / np.linalg.norm(k1, axis=1, keepdims=True)
     tip = segment_distance(pos, p[moves - 1], p[moves]).max(axis=1)
-    ang = arc_angle(ax, k[moves - 1], k[moves]).max(axis=1)
+    ang = arc_angle(ax, k0, k1).max(axis=1)
     return tip, ang
 
 

@@ -140,6 +140,11 @@ class EventWriter:
         self.reorient = np.union1d(reorienting_rapids(setup, machine, toolpath, joints),
                                    reconf).astype(np.int64)
         self.reorientations = 0
+        # the moves transitions start from or go to, solved in one call
+        marks = [self.reorient, np.array([e.index for e in toolpath.events], np.int64),
+                 np.flatnonzero(kinds == MoveKind.CYCLE)]
+        near = np.concatenate([m + d for m in marks for d in (-1, 0, 1)] + [[0, len(kinds) - 1]])
+        self.planner.prefetch(near[(near >= 0) & (near < len(kinds))])
 
     # --- helpers ------------------------------------------------------------------
     def comment(self, text: str) -> list[str]:

@@ -198,6 +198,8 @@ class TransitionPlanner:
             hi.append(np.inf if limits is None else float(limits[1]))
         self.lo, self.hi = np.array(lo), np.array(hi)
         self.target = np.zeros(len(setup.letters))  # the last approach's end (output units)
+        self._steps: dict[int, np.ndarray] = {}  # CL move -> output step per mm up its axis
+        self._ups: dict[int, np.ndarray] = {}  # CL move -> machine +Z, workpiece frame
         # Sinumerik: a SUPA retract writes D0, which cancels the tool length the tool
         # change's D1 applied; the next Z move must apply it again (D1)
         self.length_cancelled = False
@@ -215,6 +217,46 @@ class TransitionPlanner:
         return motion_line(self.setup, row, True, None, mask)
 
     # --- geometry -------------------------------------------------------------------
+    def prefetch(self, indices) -> None:
+        """Compute for the CL moves ``indices`` at once (one vectorised FK call, not one per
+        transition) what ``above`` and ``approach_distance`` need: the joint step per mm up
+        the tool axis and the machine's +Z in the workpiece frame."""
+        s = self.setup
+        n = len(self.values)
+        idx = np.unique(np.clip(np.asarray(indices, dtype=np.int64), 0, max(n - 1, 0)))
+        if n == 0 or s.tcp or not hasattr(self.machine, "tool_home") or idx.size == 0:
+            return
+        from postproc.kinematics.forward import workpiece_transform
+
+        q = np.asarray(self.joints, dtype=float)[idx]
+        k = np.asarray(self.axes, dtype=float)[idx]
+        steps = linear_step(self.machine, q, self.rotary, k, self.tool_length)
+        steps[:, self.rotary] = 0.0
+        ups = workpiece_transform(self.machine, q)[:, 2, :3]
+        for j, i in enumerate(idx.tolist()):
+            self._steps[i] = steps[j]
+            self._ups[i] = ups[j]
+
+    def _step(self, i: int) -> np.ndarray:
+        step = self._steps.get(i)
+        if step is None:
+            q = np.asarray(self.joints[i : i + 1], dtype=float)
+            k = np.asarray(self.axes[i], dtype=float)
+            step = linear_step(self.machine, q, self.rotary, k[None], self.tool_length)[0]
+            step[self.rotary] = 0.0
+            self._steps[i] = step
+        return step
+
+    def _up(self, i: int) -> np.ndarray:
+        up = self._ups.get(i)
+        if up is None:
+            from postproc.kinematics.forward import workpiece_transform
+
+            q = np.asarray(self.joints[i : i + 1], dtype=float)
+            up = workpiece_transform(self.machine, q)[0, 2, :3]
+            self._ups[i] = up
+        return up
+
     def above(self, i: int, distance: float) -> np.ndarray:
         """Output values (k,) of CL move ``i`` moved ``distance`` mm up its tool axis
         (rotary axes held), clamped so that no linear axis leaves its limits."""
@@ -228,9 +270,7 @@ class TransitionPlanner:
         elif not hasattr(self.machine, "tool_home"):  # a profile without kinematics: +Z
             step = np.array([1.0 if c == "Z" else 0.0 for c in s.letters])
         else:
-            q = np.asarray(self.joints[i : i + 1], dtype=float)
-            step = linear_step(self.machine, q, self.rotary, k[None], self.tool_length)[0]
-            step[self.rotary] = 0.0
+            step = self._step(i)
         if not s.tcp:  # the largest t <= distance keeping every linear axis in its limits
             with np.errstate(divide="ignore", invalid="ignore"):
                 up = np.where(step > 1e-12, (self.hi - row) / step, np.inf)
@@ -248,11 +288,9 @@ class TransitionPlanner:
         if self.envelope is None or self.tips is None or not hasattr(self.machine, "tool_home"):
             return distance
         from postproc.emit.verify import depth_below
-        from postproc.kinematics.forward import workpiece_transform
 
         k = np.asarray(self.axes[i], dtype=float)
-        q = np.asarray(self.joints[i : i + 1], dtype=float)
-        up = workpiece_transform(self.machine, q)[0, 2, :3]  # machine +Z, workpiece frame
+        up = self._up(i)  # machine +Z, workpiece frame
         start = np.asarray(self.tips[i], dtype=float) + distance * k
         need = float(depth_below(self.envelope, start[None], up[None])[0])
         if need <= 0.0 or float(k @ up) < 0.5:  # clear already, or the axis points sideways

@@ -102,6 +102,16 @@ def joint_steps(machine, q: np.ndarray) -> np.ndarray:
     return step
 
 
+def moves_joint_steps(machine, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """(M, k) ``joint_steps`` of the moves ending at poses ``moves`` (M,) only (the same
+    values, without the whole path's differences)."""
+    step = q[moves] - q[moves - 1]
+    modulo = np.array([a.rotary and a.modulo for a in machine.axes], dtype=bool)
+    if modulo.any():
+        step[:, modulo] = (step[:, modulo] + np.pi) % (2 * np.pi) - np.pi
+    return step
+
+
 def deviation_at(
     machine, toolpath: Toolpath, joints: JointPath, steps: np.ndarray, moves: np.ndarray,
     fractions: np.ndarray,
@@ -118,9 +128,11 @@ def deviation_at(
     pos = pos.reshape(moves.size, fractions.size, 3)
     axes = axes.reshape(moves.size, fractions.size, 3)
     p, k = toolpath.positions, toolpath.axes
-    k = k / np.linalg.norm(k, axis=1, keepdims=True)  # CL files round the axis
+    k0, k1 = k[moves - 1], k[moves]
+    k0 = k0 / np.linalg.norm(k0, axis=1, keepdims=True)  # CL files round the axis
+    k1 = k1 / np.linalg.norm(k1, axis=1, keepdims=True)
     tip = segment_distance(pos, p[moves - 1], p[moves]).max(axis=1)
-    ang = arc_angle(axes, k[moves - 1], k[moves]).max(axis=1)
+    ang = arc_angle(axes, k0, k1).max(axis=1)
     return tip, ang
 
 
@@ -181,21 +193,26 @@ def changed_poses(machine, old: np.ndarray, new: np.ndarray) -> np.ndarray:
     return np.abs(diff).max(axis=1) > 1e-12
 
 
-def degenerate_moves(toolpath: Toolpath) -> np.ndarray:
-    """(N,) bool: moves (ending at each pose) too short in position and tool axis to be
-    split further (MIN_PIECE_MM, MIN_PIECE_RAD). A move whose deviation does not shrink
+def degenerate_moves(toolpath: Toolpath, moves: np.ndarray | None = None) -> np.ndarray:
+    """(M,) bool: of the moves ending at poses ``moves`` (default: every pose), those too
+    short in position and tool axis to be split further (MIN_PIECE_MM, MIN_PIECE_RAD). A move whose deviation does not shrink
     when split is only given up on once it is that short: near the singular direction the
     first rotary axis turns fast over a short stretch of the path (up to 180 degrees where
     the tool axis passes the singular direction closely), and the pieces that hold that
     stretch keep most of the deviation for a round or two before it shrinks."""
     p = np.asarray(toolpath.positions, float)
     k = np.asarray(toolpath.axes, float)
-    out = np.ones(len(toolpath), dtype=bool)
-    if len(toolpath) > 1:
-        dp = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        ku = k / np.linalg.norm(k, axis=1, keepdims=True)
-        dk = np.linalg.norm(np.diff(ku, axis=0), axis=1)
-        out[1:] = (dp < MIN_PIECE_MM) & (dk < MIN_PIECE_RAD)
+    moves = np.arange(len(toolpath)) if moves is None else np.asarray(moves, dtype=np.int64)
+    out = np.ones(moves.size, dtype=bool)
+    later = moves > 0  # the first pose ends no move
+    end = moves[later]
+    if end.size:
+        dp = np.linalg.norm(p[end] - p[end - 1], axis=1)
+        k0, k1 = k[end - 1], k[end]
+        k0 = k0 / np.linalg.norm(k0, axis=1, keepdims=True)
+        k1 = k1 / np.linalg.norm(k1, axis=1, keepdims=True)
+        dk = np.linalg.norm(k1 - k0, axis=1)
+        out[later] = (dp < MIN_PIECE_MM) & (dk < MIN_PIECE_RAD)
     return out
 
 
@@ -210,13 +227,15 @@ def subdivide(toolpath: Toolpath, pieces: np.ndarray) -> tuple[Toolpath, np.ndar
     owner = np.repeat(np.arange(n), pieces)  # which old move each new pose belongs to
     step = np.arange(total) - np.repeat(new_index - pieces + 1, pieces)  # 0..pieces-1
     frac = (step + 1) / pieces[owner]  # 1 for the original pose itself
-    prev = np.maximum(owner - 1, 0)
-    p0, p1 = toolpath.positions[prev], toolpath.positions[owner]
-    positions = p0 + frac[:, None] * (p1 - p0)
-    axes = slerp(toolpath.axes[prev], toolpath.axes[owner], frac)
-    keep = frac == 1.0
-    positions[keep] = toolpath.positions[owner[keep]]
-    axes[keep] = toolpath.axes[owner[keep]]
+    positions = toolpath.positions[owner]  # the original poses keep their values
+    axes = toolpath.axes[owner]
+    inserted = np.flatnonzero(frac != 1.0)
+    if inserted.size:  # the poses put in: on the segment (position), by slerp (axis)
+        at, f = owner[inserted], frac[inserted]
+        prev = np.maximum(at - 1, 0)
+        p0, p1 = toolpath.positions[prev], toolpath.positions[at]
+        positions[inserted] = p0 + f[:, None] * (p1 - p0)
+        axes[inserted] = slerp(toolpath.axes[prev], toolpath.axes[at], f)
 
     def remap(event):
         index = int(new_index[event.index] - pieces[event.index] + 1) if event.index < n else total
@@ -263,7 +282,8 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         over = ratio > 1.0
         # Splitting a smooth move shrinks the deviation of its pieces with the square of
         # their length; pieces that keep most of it sit on a jump of the joints.
-        stuck |= over & (ratio > STUCK * parent) & degenerate_moves(toolpath)
+        suspect = np.flatnonzero(over & (ratio > STUCK * parent))
+        stuck[suspect] |= degenerate_moves(toolpath, suspect)
         split = over & ~stuck
         if not split.any():
             break
