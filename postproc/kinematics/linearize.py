@@ -198,8 +198,9 @@ def degenerate_moves(toolpath: Toolpath, moves: np.ndarray | None = None) -> np.
     short in position and tool axis to be split further (MIN_PIECE_MM, MIN_PIECE_RAD).
     A move whose deviation does not shrink when split is only given up on once it is that
     short: near the singular direction the first rotary axis turns fast over a short
-    stretch of the path (up to 180 degrees where the tool axis passes the singular direction closely), and the pieces that hold that
-    stretch keep most of the deviation for a round or two before it shrinks."""
+    stretch of the path (up to 180 degrees where the tool axis passes the singular
+    direction closely), and the pieces that hold that stretch keep most of the deviation
+    for a round or two before it shrinks."""
     p = np.asarray(toolpath.positions, float)
     k = np.asarray(toolpath.axes, float)
     moves = np.arange(len(toolpath)) if moves is None else np.asarray(moves, dtype=np.int64)
