@@ -142,21 +142,31 @@ def blend_holds(machine, model, toolpath, q0: np.ndarray, q_held: np.ndarray,
     tol = (float(machine.motion.linearize_tol_mm),
            math.radians(float(machine.motion.linearize_tol_deg)))
     rounds = 0
+    applied = np.full(cand.size, -1.0)  # the share each pose of q / after holds now
     while True:
-        q, after = q_held.copy(), after_held.copy()
-        full = share >= 1.0
+        # only the poses whose share changed are solved again (each pose is solved on its
+        # own, so the others keep their values), and only the moves ending at one of them
+        # are judged again (the others' verdict stands)
+        changed = share != applied
+        q[cand[changed]], after[cand[changed]] = q_held[cand[changed]], after_held[cand[changed]]
+        full = changed & (share >= 1.0)
         q[cand[full]], after[cand[full]] = q_free[full], after_free[full]
-        part = (share > 0.0) & ~full
+        part = changed & (share > 0.0) & (share < 1.0)
         if part.any():
             qs = q_held[cand[part]] + share[part, None] * d[part]
             qs = linear_joints(machine, positions[cand[part]], qs, tool_length)
             q[cand[part]], after[cand[part]] = solve(qs, cand[part],
                                                      np.ones(int(part.sum()), dtype=bool))
+        applied = share.copy()
         if moves.size == 0 or rounds >= BLEND_ROUNDS:
             break
         rounds += 1
-        bad = _departing(machine, model, toolpath, q, after, moves, nominal, tol,
-                         tool_length)
+        touched = np.zeros(len(q0), dtype=bool)
+        touched[cand[changed]] = True
+        judged = touched[moves] | touched[moves - 1]
+        bad = np.zeros(moves.size, dtype=bool)
+        bad[judged] = _departing(machine, model, toolpath, q, after, moves[judged],
+                                 nominal[0][judged], nominal[1][judged], tol, tool_length)
         ends = np.unique(np.concatenate([moves[bad] - 1, moves[bad]]))
         idx = np.clip(np.searchsorted(cand, ends), 0, cand.size - 1)
         local = idx[cand[idx] == ends]
@@ -223,13 +233,16 @@ def _departure(machine, model, toolpath, q, moves, tool_length):
     return tip, ang
 
 
-def _departing(machine, model, toolpath, q, after, moves, nominal, tol, tool_length):
-    """(M,) bool: moves departing more than allowed (module docstring)."""
+def _departing(machine, model, toolpath, q, after, moves, nominal_tip, nominal_ang, tol,
+               tool_length):
+    """(M,) bool: moves departing more than allowed (module docstring); ``nominal_tip``,
+    ``nominal_ang`` (M,) the nominal machine's departure of the same moves."""
     from postproc.compensate.problem import ORIENTATION_ARM
 
     tip, ang = _departure(machine, model, toolpath, q, moves, tool_length)
-    end_tip = np.linalg.norm(after[:, :3], axis=1)
-    end_ang = np.linalg.norm(after[:, 3:], axis=1) / ORIENTATION_ARM
-    own_tip = np.maximum(end_tip[moves - 1], end_tip[moves]) + nominal[0]
-    own_ang = np.maximum(end_ang[moves - 1], end_ang[moves]) + nominal[1]
+    a0, a1 = after[moves - 1], after[moves]
+    own_tip = np.maximum(np.linalg.norm(a0[:, :3], axis=1),
+                         np.linalg.norm(a1[:, :3], axis=1)) + nominal_tip
+    own_ang = np.maximum(np.linalg.norm(a0[:, 3:], axis=1) / ORIENTATION_ARM,
+                         np.linalg.norm(a1[:, 3:], axis=1) / ORIENTATION_ARM) + nominal_ang
     return (tip > np.maximum(tol[0], own_tip)) | (ang > np.maximum(tol[1], own_ang))

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -350,16 +351,19 @@ _POW10 = 10.0 ** np.arange(-WIDTH, WIDTH + 1)  # 10**p for p in [-WIDTH, WIDTH]
 
 
 SCAN_JIT_MIN_BYTES = 16 << 20  # programs from this size are scanned by the numba kernel
+SCAN_JIT_MIN_BYTES_LOADED = 2 << 20  # ... from this size when numba is imported already
 _SCAN_KERNEL = None
 
 
 def scan_words(body: bytes):
     """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more by the numba
     kernel of ``_scankernel.py`` (the same words and bits; below that size numba's import
-    costs more than it saves: docs/performance.md), unless ``POSTPROC_NUMBA=0`` or numba
+    costs more than it saves: docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when
+    numba is imported already (a compensation of that run used it), unless ``POSTPROC_NUMBA=0`` or numba
     cannot be loaded."""
     global _SCAN_KERNEL
-    if len(body) >= SCAN_JIT_MIN_BYTES and _SCAN_KERNEL is not False:
+    least = SCAN_JIT_MIN_BYTES_LOADED if "numba" in sys.modules else SCAN_JIT_MIN_BYTES
+    if len(body) >= min(least, SCAN_JIT_MIN_BYTES) and _SCAN_KERNEL is not False:
         from postproc.jit import numba_enabled
 
         if numba_enabled():
