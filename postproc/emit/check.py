@@ -359,8 +359,8 @@ def scan_words(body: bytes):
     """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more by the numba
     kernel of ``_scankernel.py`` (the same words and bits; below that size numba's import
     costs more than it saves: docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when
-    numba is imported already (a compensation of that run used it), unless ``POSTPROC_NUMBA=0`` or numba
-    cannot be loaded."""
+    numba is imported already (a compensation of that run used it), unless
+    ``POSTPROC_NUMBA=0`` or numba cannot be loaded."""
     global _SCAN_KERNEL
     least = SCAN_JIT_MIN_BYTES_LOADED if "numba" in sys.modules else SCAN_JIT_MIN_BYTES
     if len(body) >= min(least, SCAN_JIT_MIN_BYTES) and _SCAN_KERNEL is not False:
