@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 
 import numpy as np
 
@@ -53,8 +54,50 @@ def goto_block(lines: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
     return goto_text("\n".join(lines), len(lines))
 
 
-def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """:func:`goto_block` of ``n`` lines already joined with newlines."""
+PARSE_JIT_MIN_CHARS = 16 << 20  # CL texts from this size read their numbers with numba
+PARSE_JIT_MIN_CHARS_LOADED = 2 << 20  # ... from this size when numba is imported already
+_POW10 = 10.0 ** np.arange(23)
+_KERNEL = None
+
+
+def numbers_kernel(text_size: int):
+    """The numba number reader (``_numkernel.read_csv``) for a CL text of ``text_size``
+    characters, or None: below PARSE_JIT_MIN_CHARS (PARSE_JIT_MIN_CHARS_LOADED once numba
+    is imported) numba's import costs more than it saves; never with ``POSTPROC_NUMBA=0``
+    or without numba."""
+    global _KERNEL
+    least = PARSE_JIT_MIN_CHARS_LOADED if "numba" in sys.modules else PARSE_JIT_MIN_CHARS
+    if text_size < min(least, PARSE_JIT_MIN_CHARS) or _KERNEL is False:
+        return None
+    if _KERNEL is None:
+        from postproc.jit import numba_enabled
+
+        if not numba_enabled():
+            return None
+        try:
+            from postproc.parse._numkernel import read_csv
+
+            _KERNEL = read_csv
+        except Exception:  # noqa: BLE001 - numba broken: numpy.fromstring it is
+            _KERNEL = False
+            return None
+    return _KERNEL
+
+
+def read_numbers(body: str, total: int, kernel=None) -> np.ndarray:
+    """The ``total`` comma-separated numbers of ``body`` (float64): by ``kernel`` (see
+    :func:`numbers_kernel`) where its fast path reads them all, else by
+    ``numpy.fromstring`` (the same values; ``ValueError`` on text it cannot read)."""
+    if kernel is not None:
+        out = np.empty(total)
+        if kernel(np.frombuffer(body.encode("ascii"), dtype=np.uint8), out, _POW10) == total:
+            return out
+    return np.fromstring(body, dtype=np.float64, sep=",")
+
+
+def goto_text(joined: str, n: int, kernel=None) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`goto_block` of ``n`` lines already joined with newlines; ``kernel``: the
+    number reader of :func:`numbers_kernel`, or None (numpy)."""
     body = None
     if joined.startswith("GOTO/"):
         body = joined[5:].replace("\nGOTO/", ",")
@@ -78,11 +121,11 @@ def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     counts = np.diff(np.searchsorted(np.flatnonzero(raw == 44), bounds)) + 1
     if not np.all((counts == 3) | (counts == 6)):
         return None
+    total = int(counts.sum())
     try:
-        flat = np.fromstring(body, dtype=np.float64, sep=",")
+        flat = read_numbers(body, total, kernel)
     except ValueError:
         return None
-    total = int(counts.sum())
     if flat.size != total or not np.isfinite(flat).all():
         return None
     if (flat == -1.0).any() and _EMPTY_FIELD.search(body):

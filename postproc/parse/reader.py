@@ -122,6 +122,7 @@ class _Reader:
         self.noted_listing = False
         self.skipped = 0  # statements skipped under lenient because they do not parse
         self.fast = True
+        self.kernel = fastlane.numbers_kernel(len(text))  # numba for large files
 
     # --- locations --------------------------------------------------------------------
     def location(self, line: int, col: int = 0) -> Location:
@@ -203,7 +204,7 @@ class _Reader:
                 if j == i:  # the GOTO line itself is not plain
                     i = self._slow(i)
                     continue
-                got = fastlane.goto_text(text, count) if count else None
+                got = fastlane.goto_text(text, count, self.kernel) if count else None
                 if got is None:
                     k = i
                     while k < j:
