@@ -12,7 +12,6 @@ lone sign or point) is refused (-1) and read by ``numpy.fromstring`` as before.
 from __future__ import annotations
 
 import numba
-import numpy as np
 
 
 def _njit(fn):
