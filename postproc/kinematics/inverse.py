@@ -66,6 +66,24 @@ class RotarySolutions:
     singular: np.ndarray
     miss: np.ndarray
 
+    def copy(self) -> RotarySolutions:
+        """A copy whose ``theta`` the caller may modify (``solve_joints`` does)."""
+        return RotarySolutions(self.theta.copy(), self.singular.copy(), self.miss.copy())
+
+    def placed(self, size: int, where: np.ndarray, other: RotarySolutions,
+               other_where: np.ndarray) -> RotarySolutions:
+        """Solutions (B, size, r) of ``size`` poses: these rows at indices ``where``, the
+        rows of ``other`` at ``other_where`` (every pose solved on its own, so solutions
+        of a path with poses inserted are its old rows and the new ones')."""
+        b, _, r = self.theta.shape
+        theta = np.empty((b, size, r))
+        singular = np.empty(size, dtype=bool)
+        miss = np.empty(size)
+        theta[:, where], singular[where], miss[where] = self.theta, self.singular, self.miss
+        theta[:, other_where] = other.theta
+        singular[other_where], miss[other_where] = other.singular, other.miss
+        return RotarySolutions(theta, singular, miss)
+
 
 def unit_rows(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)

@@ -259,6 +259,21 @@ def subdivide(toolpath: Toolpath, pieces: np.ndarray) -> tuple[Toolpath, np.ndar
     return refined, new_index
 
 
+def refined_solutions(machine, toolpath: Toolpath, new_index: np.ndarray, previous):
+    """Rotary solutions of ``toolpath`` (a path ``subdivide`` refined; ``new_index`` where
+    each old pose went): the old poses' from ``previous`` (None: all solved here), only the
+    inserted poses solved (each pose is solved on its own: the same values)."""
+    from postproc.kinematics.inverse import rotary_solutions
+
+    axes = np.asarray(toolpath.axes, dtype=float)
+    if previous is None:
+        return rotary_solutions(machine, axes)
+    inserted = np.ones(len(toolpath), dtype=bool)
+    inserted[new_index] = False
+    new = np.flatnonzero(inserted)
+    return previous.placed(len(toolpath), new_index, rotary_solutions(machine, axes[new]), new)
+
+
 def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnostics):
     """Return ``(toolpath, joints)`` refined so that the joint interpolation of every
     feed move stays within ``machine.motion`` tip (mm) and axis (deg) tolerances.
@@ -276,6 +291,7 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
     pending = moves_to_check(toolpath, joints, steps)  # (N,) moves still to evaluate
     parent = np.full(len(toolpath), np.inf)  # ratio of the move a piece was split from
     stuck = np.zeros(len(toolpath), dtype=bool)
+    solutions = None  # rotary solutions of the path as last solved (from the first split)
     for rounds_left in range(MAX_ROUNDS, -1, -1):
         moves = np.flatnonzero(pending)
         ratio = np.zeros(len(toolpath))
@@ -304,7 +320,9 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         toolpath, new_index = subdivide(toolpath, pieces)
         owner = np.repeat(np.arange(pieces.size), pieces.astype(np.int64))
         before = joints.joints
-        joints = solve_joints(machine, toolpath, diag=quiet, tool_length=joints.tool_length)
+        solutions = refined_solutions(machine, toolpath, new_index, solutions)
+        joints = solve_joints(machine, toolpath, diag=quiet, tool_length=joints.tool_length,
+                              solutions=solutions.copy())
         # the pieces, and every old move whose joints the new solve changed (inserted
         # poses move run boundaries, and with them the branch or the bridged held angle)
         moved = changed_poses(machine, before, joints.joints[new_index])

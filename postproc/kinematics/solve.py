@@ -12,6 +12,7 @@ from postproc.kinematics.inverse import (
     best_second_angle,
     linear_joints,
     rotary_geometry,
+    RotarySolutions,
     rotary_solutions,
 )
 from postproc.kinematics.records import JointPath
@@ -91,6 +92,7 @@ def solve_joints(
     *,
     diag: Diagnostics | None = None,
     tool_length: float | None = None,
+    solutions: RotarySolutions | None = None,
 ) -> JointPath:
     """Joint values (mm, rad) for every pose of ``toolpath`` (positions (N, 3) mm and unit
     tool axes (N, 3), workpiece frame).
@@ -113,7 +115,9 @@ def solve_joints(
         return JointPath(joints, machine.letters, tuple(machine.rotary_mask.tolist()),
                          singular, reconfigure, length, meta)
 
-    sol = rotary_solutions(machine, axes, geo)
+    # ``solutions``: the rotary solutions of these tool axes, known already (linearisation
+    # solves a path again with poses inserted); theta is modified below
+    sol = rotary_solutions(machine, axes, geo) if solutions is None else solutions
     tol = math.radians(machine.motion.axis_tol_deg)
     unreachable = sol.miss > tol
     if np.any(unreachable):
