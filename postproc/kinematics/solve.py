@@ -9,10 +9,10 @@ import numpy as np
 from postproc.diagnostics import Diagnostics, Location, UserError
 from postproc.kinematics.choice import AxisRule, LimitViolation, choose
 from postproc.kinematics.inverse import (
+    RotarySolutions,
     best_second_angle,
     linear_joints,
     rotary_geometry,
-    RotarySolutions,
     rotary_solutions,
 )
 from postproc.kinematics.records import JointPath
