@@ -47,7 +47,7 @@ def test_kernel_and_numpy_paths_give_the_same_words():
     check._SCAN_KERNEL = scan
     for body in bodies():
         numpy_path = check._scan_chunks(body)
-        kernel_path = check._scan_with_kernel(body)
+        kernel_path = check._scan_with_kernel(body, threads=1 + len(body) % 3)
         if numpy_path is None:
             assert kernel_path is None, body[:60]
             continue

@@ -23,6 +23,7 @@ Ranges come from the profile (``[controller] max_spindle_speed``, ``max_tool_num
 from __future__ import annotations
 
 import math
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -378,13 +379,47 @@ def scan_words(body: bytes):
     return _scan_chunks(body)
 
 
-def _scan_with_kernel(body: bytes):
+SCAN_THREAD_MIN_BYTES = 4 << 20  # texts from this size are scanned in pieces over threads
+
+
+def _scan_with_kernel(body: bytes, threads: int | None = None):
+    """The kernel's words of ``body``: pieces cut at line ends (a word never spans one)
+    scanned in threads (the kernel runs without the GIL), joined with their offsets."""
     b = np.frombuffer(body, dtype=np.uint8)
-    count, starts, letters, values, rows, lengths = _SCAN_KERNEL(b, _POW10, _CLASS)
-    if count == 0:
+    if threads is None:
+        threads = _cores() if b.size >= SCAN_THREAD_MIN_BYTES else 1
+    cuts = [0]
+    for t in range(1, threads):
+        at = body.find(b"\n", b.size * t // threads)
+        if at < 0 or at + 1 <= cuts[-1]:
+            break
+        cuts.append(at + 1)
+    cuts.append(b.size)
+    pieces = [b[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)]
+    if len(pieces) == 1:
+        found = [_SCAN_KERNEL(pieces[0], _POW10, _CLASS)]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(len(pieces)) as pool:
+            found = list(pool.map(lambda piece: _SCAN_KERNEL(piece, _POW10, _CLASS), pieces))
+    parts, row0 = [], 0
+    for lo, piece, (count, starts, letters, values, rows, lengths) in zip(
+            cuts, pieces, found, strict=False):
+        if count:
+            parts.append((starts[:count] + lo, letters[:count], values[:count],
+                          rows[:count] + row0, lengths[:count]))
+        row0 += int(np.count_nonzero(piece == 10))
+    if not parts:
         return None
-    return (starts[:count].copy(), letters[:count].copy(), values[:count].copy(),
-            rows[:count].copy(), lengths[:count].copy())
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 # byte classes of the scan (one table lookup per byte)
