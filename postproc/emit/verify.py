@@ -105,32 +105,66 @@ def _hole_segments(toolpath: Toolpath) -> list[tuple[np.ndarray, np.ndarray, np.
     return [(p + clear * k, p - depth * k, k) for p, k, depth, _r, clear in _holes(toolpath)]
 
 
-def _arc_segments(toolpath: Toolpath, sagitta: float = 1e-5):
+def _arc_segments(toolpath: Toolpath, sagitta: float = 1e-5, inside=None):
     """Chords (a, b, ka, kb) of every CL arc at chord error <= ``sagitta`` mm: the true
     arcs, beside their chord-tolerance expansion (a circular block follows the arc, a
-    point block its chords)."""
-    from postproc.parse.arcs import arc_geometry, arc_points, interpolate_axes
+    point block its chords). All arcs at once (``parse.arcs`` row functions); an arc
+    that starts on its own centre line is left out. ``inside``: a box (lo, hi) (3,) mm;
+    arcs that lie inside it whole (their centre +- the largest distance of a point from
+    it) are left out as well (the envelope needs only the arcs that may widen it)."""
+    from postproc.parse.arcs import (
+        MAX_ARC_POINTS,
+        _dot,
+        arc_geometry_rows,
+        arc_points_rows,
+        interpolate_axes_rows,
+        norms,
+        segment_counts,
+    )
 
     p, k = np.asarray(toolpath.positions, float), np.asarray(toolpath.axes, float)
-    parts = []
-    for arc in toolpath.arcs:
-        s, e = arc.start_index - 1, arc.end_index
-        if s < 0 or e >= len(p):
-            continue
-        center, axis = np.array(arc.center), np.array(arc.axis)
-        turns = int(np.floor(arc.sweep / (2 * np.pi) + 1e-9))
-        try:
-            geo = arc_geometry(p[s], p[e], center, axis, turns=turns, full_chord=2e-4)
-        except ValueError:
-            continue
-        if abs(geo.sweep - arc.sweep) > 1e-6:
-            geo = type(geo)(**{**geo.__dict__, "sweep": arc.sweep})
-        pts = np.vstack([p[s], arc_points(center, axis, geo, p[e], sagitta)])
-        axes = np.vstack([k[s], interpolate_axes(k[s], k[e], len(pts) - 1)])
-        parts.append((pts[:-1], pts[1:], axes[:-1], axes[1:]))
-    if not parts:
+    arcs = [a for a in toolpath.arcs if a.start_index - 1 >= 0 and a.end_index < len(p)]
+    if not arcs:
         return None
-    return tuple(np.vstack([q[i] for q in parts]) for i in range(4))
+    s = np.array([a.start_index - 1 for a in arcs], dtype=np.int64)
+    e = np.array([a.end_index for a in arcs], dtype=np.int64)
+    center = np.array([a.center for a in arcs], dtype=float).reshape(-1, 3)
+    axis = np.array([a.axis for a in arcs], dtype=float).reshape(-1, 3)
+    sweep = np.array([a.sweep for a in arcs], dtype=float)
+    d0 = p[s] - center
+    ok = norms(d0 - _dot(d0, axis)[:, None] * axis) > 1e-9  # else: on its centre line
+    if inside is not None:  # every point of an arc is within `reach` of its centre
+        s0, s1 = _dot(d0, axis), _dot(p[e] - center, axis)
+        r0 = norms(d0 - s0[:, None] * axis)
+        r1 = norms(p[e] - center - s1[:, None] * axis)
+        reach = (np.hypot(np.maximum(r0, r1), np.maximum(np.abs(s0), np.abs(s1)))
+                 * (1 + 1e-9) + 1e-9)
+        lo, hi = inside
+        ok &= ~(np.all(center - reach[:, None] > lo, axis=1)
+                & np.all(center + reach[:, None] < hi, axis=1))
+    s, e, center, axis, sweep = s[ok], e[ok], center[ok], axis[ok], sweep[ok]
+    if s.size == 0:
+        return None
+    turns = np.floor(sweep / (2 * np.pi) + 1e-9)
+    geo = arc_geometry_rows(p[s], p[e], center, axis, turns=turns, full_chord=2e-4)
+    geo = type(geo)(**{**geo.__dict__, "sweep": np.where(np.abs(geo.sweep - sweep) > 1e-6,
+                                                         sweep, geo.sweep)})
+    counts = segment_counts(np.maximum(geo.r_start, geo.r_end), geo.sweep, sagitta)
+    if (counts > MAX_ARC_POINTS).any():
+        raise ValueError(f"expanding this arc within the chord tolerance needs "
+                         f"{int(counts[counts > MAX_ARC_POINTS][0])} points (more than "
+                         f"{MAX_ARC_POINTS}): check its radius, sweep and TIMES, or use a "
+                         "larger chord tolerance")
+    points = arc_points_rows(center, axis, geo, p[e], counts)
+    axes = interpolate_axes_rows(k[s], k[e], counts)
+    first = np.cumsum(counts) - counts  # where each arc's points start
+    before_pts = np.empty_like(points)  # each point's predecessor: the arc start first
+    before_pts[1:] = points[:-1]
+    before_pts[first] = p[s]
+    before_axes = np.empty_like(axes)
+    before_axes[1:] = axes[:-1]
+    before_axes[first] = k[s]
+    return before_pts, points, before_axes, axes
 
 
 def _segments(toolpath: Toolpath):
@@ -401,11 +435,12 @@ def safe_envelope(toolpath: Toolpath) -> Envelope | None:
     pts = [p[feed], p[feed[feed > 0] - 1]]
     for hole, k, depth, rapto, _clear in _holes(toolpath):  # feed from RAPTO to the depth
         pts.append(np.vstack([hole + rapto * k, hole - depth * k]))
-    if toolpath.arcs:
-        arcs = _arc_segments(toolpath)
-        if arcs is not None:
-            pts.append(arcs[0])
     pts = np.vstack([x.reshape(-1, 3) for x in pts])
+    if toolpath.arcs:  # only arcs that may reach out of the box of the points so far
+        box = (pts.min(axis=0), pts.max(axis=0)) if len(pts) else None
+        arcs = _arc_segments(toolpath, inside=box)
+        if arcs is not None:
+            pts = np.vstack([pts, arcs[0]])
     if not len(pts):
         return None
     r = _tool_radius(toolpath)
