@@ -1,6 +1,6 @@
-"""End to end on the real CL corpus (../shared/corpus/cl): every file is either converted
-or stopped with an error that names its line; never a traceback. LinuxCNC programs must
-pass LinuxCNC's own interpreter."""
+"""End to end on the real CL corpus (../shared/corpus/cl and cl-2, the same way): every
+file is either converted or stopped with an error that names its line; never a
+traceback. LinuxCNC programs must pass LinuxCNC's own interpreter."""
 
 from __future__ import annotations
 
@@ -30,11 +30,34 @@ FIVE_AXIS = {
     "swcam_aamorim_Telemecanique-Tilt-Support1.apt",
     "nx_humman_TORETC_250_BOK.cls",
 }
+# the same for ../shared/corpus/cl-2
+THREE_AXIS_CONVERTS_2 = {
+    "autodesk_kukafdm_chuck.apt", "catia_karlo_DEMO4_deepdrill.txt",
+    "nx_humman_1_KONTUR_NAR_40_N2.cls", "nx_humman_3_PAZ_125_N2.cls",
+    "nx_humman_4_SVERL_63_N2.cls", "nx_humman_cutcom.clsf", "nx_humman_deep_drill.clsf",
+    "nx_humman_standart_drill.clsf", "swcam_aamorim_Interface-glue.apt",
+    "swcam_aamorim_RotateThick.apt", "swcam_aamorim_SlewMachine.apt",
+}
+FIVE_AXIS_2 = {
+    "catia_liubaishuo_peening.aptsource", "nx_humman_TORETC_250_TORETC.cls",
+    "swcam_aamorim_boss.apt",
+}
+CORPUS_2 = CORPUS.with_name("cl-2")
 LOCATED_ERROR = re.compile(r"^(?P<file>.+?):(?P<line>\d+)(:\d+)?: error: .+")
 
 
 def _names() -> list[str]:
-    return [p.name for p in corpus_files()] or ["<no corpus>"]
+    """"cl/NAME" and "cl-2/NAME" of every corpus file."""
+    names = [f"cl/{p.name}" for p in corpus_files()]
+    if CORPUS_2.is_dir():
+        names += [f"cl-2/{p.name}" for p in sorted(CORPUS_2.iterdir())
+                  if p.is_file() and p.name != "SOURCES.md"]
+    return names or ["<no corpus>"]
+
+
+def _path(entry: str) -> Path:
+    folder, name = entry.split("/", 1)
+    return (CORPUS if folder == "cl" else CORPUS_2) / name
 
 
 def _check_outcome(res: subprocess.CompletedProcess, path: Path) -> bool:
@@ -52,18 +75,19 @@ def _check_outcome(res: subprocess.CompletedProcess, path: Path) -> bool:
     return False
 
 
-@pytest.mark.parametrize("name", _names())
-def test_corpus_file_on_generic_3axis(name: str):
+@pytest.mark.parametrize("entry", _names())
+def test_corpus_file_on_generic_3axis(entry: str):
     need_corpus()
-    path = CORPUS / name
+    path = _path(entry)
+    name = path.name
     # --spindle, --tool: a few files start no spindle and load no tool (errors without them,
     # issue 8 findings 7 and 2)
     res = run_cli("run", str(path), "--machine", "generic-3axis", "-q", "--spindle", "10000",
                   "--tool", "1")
     converted = _check_outcome(res, path)
-    if name in THREE_AXIS_CONVERTS:
+    if name in THREE_AXIS_CONVERTS | THREE_AXIS_CONVERTS_2:
         assert converted, res.stderr[-3000:]
-    if name in FIVE_AXIS:
+    if name in FIVE_AXIS | FIVE_AXIS_2:
         assert not converted, "a tilted tool axis cannot be reached on a 3-axis machine"
 
 
@@ -80,10 +104,13 @@ def _rs274(program: str, tmp_path: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("machine", ["hermle-c42", "dmu-65-monoblock", "xyzac-trt"])
-@pytest.mark.parametrize("name", sorted(FIVE_AXIS))
-def test_corpus_5axis_files(name: str, machine: str, tmp_path: Path):
+@pytest.mark.parametrize("entry", sorted([f"cl/{n}" for n in FIVE_AXIS]
+                                         + [f"cl-2/{n}" for n in FIVE_AXIS_2]))
+def test_corpus_5axis_files(entry: str, machine: str, tmp_path: Path):
     need_corpus()
-    path = CORPUS / name
+    path = _path(entry)
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
     res = run_cli("run", str(path), "--machine", machine, "-q", "--spindle", "10000",
                   "--tool", "1")
     converted = _check_outcome(res, path)
