@@ -159,8 +159,11 @@ def deviation_ratio(
     tolerance ``(mm, rad)``. Every move is screened at its midpoint (where a joint
     interpolation deviates most for small steps); only moves that come within a quarter
     of the tolerance there are sampled at every fraction of SAMPLES."""
+    from postproc.parallel import map_rows
+
     steps = joint_steps(machine, joints.joints)
-    tip, ang = deviation_at(machine, toolpath, joints, steps, moves, MIDPOINT)
+    tip, ang = map_rows(  # row-wise: the cores share the moves, the same values
+        lambda part: deviation_at(machine, toolpath, joints, steps, part, MIDPOINT), moves)
     ratio = np.maximum(tip / tol[0], ang / tol[1])
     close = ratio > 0.25
     tip, ang = deviation_at(machine, toolpath, joints, steps, moves[close], SAMPLES)

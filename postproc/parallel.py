@@ -1,0 +1,53 @@
+"""Row-wise work over both cores: numpy releases the GIL inside its array operations, so
+a row-wise function of a long (M, ...) problem runs in threads on pieces of the rows with
+the single-thread result, bit for bit (each row is computed by the same operations).
+
+``POSTPROC_THREADS`` sets the number of threads (default: the cores this process may
+use); batch workers set 1 through ``set_threads`` (the pool has the cores).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+MIN_ROWS_PER_THREAD = 65_536  # below this, a thread costs more than it saves
+_POOL: ThreadPoolExecutor | None = None
+_THREADS: int | None = None
+
+
+def threads() -> int:
+    """Threads for row-wise work: ``POSTPROC_THREADS``, else ``set_threads``, else the
+    cores of this process."""
+    try:
+        n = int(os.environ.get("POSTPROC_THREADS", "0")) or _THREADS
+    except ValueError:
+        n = _THREADS
+    if not n:
+        try:
+            n = len(os.sched_getaffinity(0))
+        except AttributeError:
+            n = os.cpu_count() or 1
+    return max(1, n)
+
+
+def set_threads(n: int | None) -> None:
+    global _THREADS
+    _THREADS = n
+
+
+def map_rows(fn: Callable[[np.ndarray], tuple[np.ndarray, ...]], rows: np.ndarray,
+             min_rows: int = MIN_ROWS_PER_THREAD) -> tuple[np.ndarray, ...]:
+    """``fn(rows)`` (a tuple of arrays whose first axis follows ``rows``), computed on
+    pieces of ``rows`` in threads and joined in order; ``fn`` must be row-wise."""
+    count = min(threads(), max(1, rows.size // max(1, min_rows)))
+    if count <= 1:
+        return fn(rows)
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max(2, threads()), thread_name_prefix="postproc-rows")
+    parts = list(_POOL.map(fn, np.array_split(rows, count)))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))

@@ -1,0 +1,47 @@
+"""Row-wise work in threads gives the single-thread values bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from postproc import parallel
+from postproc.diagnostics import Diagnostics
+from postproc.kinematics import solve_joints
+from postproc.kinematics.linearize import (
+    MIDPOINT,
+    deviation_at,
+    joint_steps,
+    moves_to_check,
+)
+from postproc.machine import load_machine
+from postproc.parse import parse_text
+
+
+def test_map_rows_joins_the_pieces_in_order(monkeypatch):
+    monkeypatch.setenv("POSTPROC_THREADS", "3")
+    rows = np.arange(1000)
+    got = parallel.map_rows(lambda r: (r * 2, np.stack([r, r + 1], axis=1)), rows, min_rows=10)
+    assert np.array_equal(got[0], rows * 2)
+    assert np.array_equal(got[1], np.stack([rows, rows + 1], axis=1))
+
+
+def test_deviations_in_threads_are_the_single_thread_ones(monkeypatch):
+    machine = load_machine("hermle-c42")
+    t = np.linspace(0, 40 * np.pi, 4000)
+    tilt = 0.4 * np.sin(t / 3)
+    lines = ["FEDRAT/1000"] + [
+        f"GOTO/{80 * np.cos(a / 9):.4f},{80 * np.sin(a / 9):.4f},{5 * np.sin(a):.4f},"
+        f"{np.sin(b) * np.cos(a):.7f},{np.sin(b) * np.sin(a):.7f},{np.cos(b):.7f}"
+        for a, b in zip(t, tilt, strict=True)]
+    diag = Diagnostics(quiet=True)
+    tp = parse_text("\n".join(lines) + "\n", "t.cls", diag=diag)
+    joints = solve_joints(machine, tp, diag=diag)
+    steps = joint_steps(machine, joints.joints)
+    moves = np.flatnonzero(moves_to_check(tp, joints, steps))
+    assert moves.size > 3000
+    one = deviation_at(machine, tp, joints, steps, moves, MIDPOINT)
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    two = parallel.map_rows(
+        lambda part: deviation_at(machine, tp, joints, steps, part, MIDPOINT), moves,
+        min_rows=500)
+    assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
