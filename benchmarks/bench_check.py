@@ -20,11 +20,13 @@ SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 def main() -> None:
     for sample, name in (("pocket-3axis", "generic-3axis"), ("cone-frustum-5axis", "grob-g550")):
-        program = run_file(SAMPLES / f"{sample}.cls", name, RunOptions(), Diagnostics(quiet=True))
+        machine = load_machine(name)
+        # a head machine's joint output needs the tool length (the profile's here)
+        options = RunOptions(tool_length=float(machine.tool_length) or 150.0)
+        program = run_file(SAMPLES / f"{sample}.cls", name, options, Diagnostics(quiet=True))
         lines = program.count("\n")
         text = program * max(1, 1_000_000 // lines)
         total = text.count("\n")
-        machine = load_machine(name)
         cpu, wall = time.process_time(), time.perf_counter()
         found = program_violations(text, machine)
         cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
