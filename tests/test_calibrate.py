@@ -14,7 +14,12 @@ from postproc.calibrate.acceptance import absorbed_truth, sphere_site, truth_map
 from postproc.calibrate.design import default_probe, make_plan
 from postproc.calibrate.geometry import rotary_index
 from postproc.calibrate.identify import Touches, fit_sphere, group_positions, identify
-from postproc.calibrate.program import format_program, plan_moves, probing_program
+from postproc.calibrate.program import (
+    PROGRAM_NUMBER,
+    format_program,
+    plan_moves,
+    probing_program,
+)
 from postproc.calibrate.readprobe import read_probe_program
 from postproc.calibrate.results import format_csv, format_results, parse_results
 from postproc.calibrate.simulate import TrueSetup, contact_joints, run_program
@@ -341,7 +346,7 @@ def test_probing_program_transitions_are_the_emitters(name, controller, motion):
     setup = probe_setup(m)
     dialect = setup.dialect.name
     lines = [_body(ln) for ln in prog.text.splitlines()]
-    header = [_body(ln) for ln in program_frame(setup, "CALIB", 9001)[0]]
+    header = [_body(ln) for ln in program_frame(setup, "CALIB", PROGRAM_NUMBER)[0]]
     if dialect == "sinumerik":
         header.insert(1, "DEF INT _CALERR")
     start = header + [_body(ln) for ln in start_lines(setup)]

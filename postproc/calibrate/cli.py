@@ -112,6 +112,8 @@ def plan_cmd(
     tool: Annotated[int, Opt(help="tool number of the probe")] = 1,
     result_file: Annotated[str, Opt(help="name of the result file the control writes")]
     = "calib_result.txt",
+    program_number: Annotated[int, Opt(help="Fanuc: the O number of the probing program"
+                                       " (1-7999; 8000-9999 are protected ranges)")] = 7001,
 ) -> None:
     """Write the probing program (G-code of the machine's dialect) and print the design."""
     from postproc.calibrate.design import default_probe, make_plan
@@ -130,7 +132,11 @@ def plan_cmd(
     plan = make_plan(m, probe, pos, max_touches)
     dialect = m.controller.dialect
     name = "CALIB" if output is None else output.stem.upper().replace("-", "_")[:24]
-    prog = probing_program(plan, dialect, name=name, result_file=result_file, tool=tool)
+    if dialect == "fanuc" and not 1 <= program_number <= 7999:
+        raise UserError(f"--program-number {program_number}: use O1-O7999 (O8000-O9999 are"
+                        " the edit-protected ranges; O9001-O9009 are M-code macros)")
+    prog = probing_program(plan, dialect, name=name, result_file=result_file, tool=tool,
+                           number=program_number)
     if prog.violations:
         line, what = prog.violations[0]
         raise UserError(f"the planned program is not safe: line {line} {what}; move the"
@@ -292,6 +298,57 @@ def simulate_cmd(
     write_output(format_results(m.controller.dialect, m, run.touches, run.rotary_words),
                  output)
     print(f"simulated {len(run.touches)} touches", file=sys.stderr)
+
+
+@calibrate_app.command("verify")
+@user_errors
+def verify_cmd(
+    program: Annotated[Path, typer.Argument(help="probing program (from calibrate plan)")],
+    machine: MachineOpt,
+    sphere: Annotated[str, Opt(help="sphere centre X,Y,Z (mm, workpiece frame)")],
+    sphere_diameter: Annotated[float, Opt(help="sphere diameter, mm")],
+    stylus_diameter: Annotated[float, Opt(help="stylus ball diameter, mm")],
+    dialect: Annotated[str | None, Opt(help="the program's dialect; default: the"
+                                       " profile's")] = None,
+    probe_length: ProbeLengthOpt = None,
+    up: Annotated[str | None, Opt(help="direction stem -> sphere centre X,Y,Z;"
+                                  " default: along the table axis")] = None,
+    stem_diameter: Annotated[float | None, Opt(help="stem diameter, mm; default 0.4 x the"
+                                               " sphere diameter")] = None,
+    table: Annotated[float | None, Opt(help="distance from the sphere centre down to the"
+                                       " table along the stem, mm; default 2 x the"
+                                       " sphere diameter")] = None,
+    table_radius: Annotated[float | None, Opt(help="radius of the table judged about the"
+                                              " stem, mm; default 2 x the sphere"
+                                              " diameter")] = None,
+    max_overtravel: Annotated[float, Opt(help="largest programmed travel of a probing"
+                                         " move inside the contact distance, mm")] = 3.0,
+    top: Annotated[int, Opt(help="list this many worst moves")] = 10,
+    report_only: Annotated[bool, Opt(help="exit 0 whatever the result")] = False,
+) -> None:
+    """Simulate a probing program block by block (the control model of postproc verify)
+    and judge every move against the sphere, its stem and the table: probing moves may
+    enter the contact zone only along their touch direction, no other move at all."""
+    from postproc.calibrate.program import DIALECTS
+    from postproc.calibrate.verify import reference, report_probing, verify_probing
+    from postproc.machine import load_machine
+
+    m = load_machine(machine)
+    if dialect is not None and dialect not in DIALECTS:
+        raise UserError(f"--dialect: one of {', '.join(DIALECTS)}, not {dialect!r}")
+    if not (sphere_diameter > 0 and stylus_diameter > 0):
+        raise UserError("--sphere-diameter and --stylus-diameter must be positive")
+    ref = reference(m, _vector(sphere, "--sphere"), sphere_diameter, stylus_diameter,
+                    None if up is None else _vector(up, "--up"), stem_diameter, table,
+                    table_radius, max_overtravel)
+    text = _text(program)
+    length = m.tool_length if probe_length is None else probe_length
+    safety = verify_probing(m, text, ref, length, dialect, source=str(program))
+    print(f"program: {program} ({dialect or m.controller.dialect}, machine {m.name},"
+          f" probe length {length:g} mm)")
+    ok = report_probing(safety, ref, top=top)
+    if not ok and not report_only:
+        raise typer.Exit(1)
 
 
 import_app = typer.Typer(

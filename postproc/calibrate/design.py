@@ -131,6 +131,16 @@ def _touch_geometry(machine, probe: ProbeSetup, rotary: np.ndarray):
         linear_index(machine)).index(z)]
     descent /= np.linalg.norm(descent, axis=1, keepdims=True)
     ok &= np.einsum("pi,pi->p", descent, axis) >= math.cos(DESCENT_CONE)
+    # the probe's axis must not meet the table around the stem (calibrate verify's
+    # reference with its defaults), from any point of a touch
+    from postproc.calibrate.verify import TABLE_RADIUS_RATIO, TABLE_RATIO, table_depths
+
+    pts_rel = pts.reshape(P, -1, 3) - c
+    k_rep = np.repeat(axis[:, None, :], pts_rel.shape[1], axis=1)
+    below, meets = table_depths(pts_rel.reshape(-1, 3), k_rep.reshape(-1, 3), probe.up,
+                                TABLE_RATIO * probe.sphere_diameter,
+                                TABLE_RADIUS_RATIO * probe.sphere_diameter)
+    ok &= np.all((below.reshape(P, -1) <= 0) & (meets.reshape(P, -1) <= 0), axis=1)
     limits = machine.limits_internal
     every = np.concatenate([joints.reshape(P, -1, k), approach[:, None, :]], axis=1)
     inside = np.all((every >= limits[:, 0] - 1e-9) & (every <= limits[:, 1] + 1e-9),

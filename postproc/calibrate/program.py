@@ -35,7 +35,11 @@ from postproc.diagnostics import UserError
 
 DIALECTS = ("linuxcnc", "fanuc", "sinumerik", "heidenhain")
 SUFFIX = {"heidenhain": ".h", "sinumerik": ".mpf", "fanuc": ".nc", "linuxcnc": ".ngc"}
-PROGRAM_NUMBER = 9001  # Fanuc O number of the probing program (not a part program's)
+# Fanuc O number of the probing program: an ordinary program number (O1-O7999), not a
+# part program's default (1000). Not O9001: O8000-O9999 are the edit-protected ranges
+# (parameter 3202 NE8/NE9), and O9001-O9009 are the custom macros that M codes call
+# (parameters 6071-6079), where a machine builder's macro may live (docs/calibration.md).
+PROGRAM_NUMBER = 7001
 
 
 @dataclass(frozen=True)
@@ -119,8 +123,8 @@ def probe_setup(machine, dialect: str | None = None):
 
 
 def format_program(plan: Plan, moves: list[Move], dialect: str, *, name: str = "CALIB",
-                   result_file: str = "calib_result.txt", tool: int = 1
-                   ) -> tuple[str, str | None]:
+                   result_file: str = "calib_result.txt", tool: int = 1,
+                   number: int = PROGRAM_NUMBER) -> tuple[str, str | None]:
     """(program text, Heidenhain F-PRINT format file text or None)."""
     from postproc.emit.events import axis_words, motion_line
     from postproc.emit.numfmt import format_fixed
@@ -157,7 +161,7 @@ def format_program(plan: Plan, moves: list[Move], dialect: str, *, name: str = "
         return "F" + format_fixed(value, setup.feed_decimals, point=setup.point,
                                   strip_zeros=setup.feed_strip)
 
-    header, footer = program_frame(setup, name, PROGRAM_NUMBER)
+    header, footer = program_frame(setup, name, number)
     if dialect == "sinumerik":  # definitions before the first statement
         first = next((i for i, line in enumerate(header) if is_numbered(setup, line)),
                      len(header))
@@ -214,7 +218,7 @@ def format_program(plan: Plan, moves: list[Move], dialect: str, *, name: str = "
             base = 3 * (t - 1)
             L += [f"FN 0: QR{base + n} =+Q{1 + n}" for n in range(3)]
             rot = rotary_text(machine, mv.joints, dialect)
-            fields = " ".join(f"{c}%+10.4LF" for c in letters)
+            fields = " ".join(f"{c}%10.4LF" for c in letters)
             params = ", ".join(f"QR{base + n}" for n in range(3))
             fmt_lines.append(f'"T{t} {rot} {fields}", {params};')
     L, _ = number_blocks(setup, unmark(L) + footer)
@@ -234,23 +238,33 @@ class ProbingProgram:
 
 
 def probing_program(plan: Plan, dialect: str | None = None, *, name: str = "CALIB",
-                    result_file: str = "calib_result.txt", tool: int = 1) -> ProbingProgram:
+                    result_file: str = "calib_result.txt", tool: int = 1,
+                    number: int = PROGRAM_NUMBER) -> ProbingProgram:
     """The probing program of ``plan`` in ``dialect`` (default: the profile's), checked
     on the nominal machine (``unsafe_lines``)."""
     dialect = dialect or plan.machine.controller.dialect
     text, fmt = format_program(plan, plan_moves(plan), dialect, name=name,
-                               result_file=result_file, tool=tool)
+                               result_file=result_file, tool=tool, number=number)
     return ProbingProgram(text, fmt, unsafe_lines(plan, text, dialect))
 
 
 def unsafe_lines(plan: Plan, text: str, dialect: str) -> list[tuple[int, str]]:
     """(line number, what) of the moves of the probing program ``text`` that would be
-    unsafe on the nominal machine with the sphere where the plan has it: the program read
-    back and run as ``calibrate simulate`` runs it (simulate.run_program), the program's
-    own check before it is written."""
+    unsafe on the nominal machine with the sphere where the plan has it, the program's
+    own check before it is written: the program read back and run as ``calibrate
+    simulate`` runs it (simulate.run_program), then simulated block by block by the
+    control model of ``postproc verify`` and judged against the sphere as ``calibrate
+    verify`` judges it (calibrate/verify.py, its default stem and table)."""
     from postproc.calibrate.simulate import TrueSetup, run_program
+    from postproc.calibrate.verify import reference, verify_probing
     from postproc.compensate.errormap import empty_map
 
     machine = plan.machine
-    setup = TrueSetup(empty_map(machine), plan.probe.sphere, plan.probe.rho, 0.0)
-    return run_program(machine, text, dialect, setup, plan.probe.probe_length).violations
+    probe = plan.probe
+    setup = TrueSetup(empty_map(machine), probe.sphere, probe.rho, 0.0)
+    out = run_program(machine, text, dialect, setup, probe.probe_length).violations
+    ref = reference(machine, probe.sphere, probe.sphere_diameter, probe.stylus_diameter,
+                    probe.up)
+    safety = verify_probing(machine, text, ref, probe.probe_length, dialect)
+    out += [(f.line, f"{f.what} (calibrate verify)") for f in safety.findings]
+    return sorted(out, key=lambda v: v[0])

@@ -167,8 +167,8 @@ def format_results(dialect: str, machine, joints: np.ndarray, rotary_words: list
         elif dialect == "sinumerik":  # REAL << string: plain decimal notation
             parts = [f"T{t}"] + [f"{letters[j]}{_plain(row[j])}" for j in lin]
             out.append(" ".join(parts) + " " + rotary_words[i])
-        elif dialect == "heidenhain":  # the F-PRINT format file: %+10.4LF
-            parts = [f"T{t}", rotary_words[i]] + [f"{letters[j]}{row[j]:+10.4f}" for j in lin]
+        elif dialect == "heidenhain":  # the F-PRINT format file: %10.4LF
+            parts = [f"T{t}", rotary_words[i]] + [f"{letters[j]}{row[j]:10.4f}" for j in lin]
             out.append(" ".join(parts))
         else:
             raise ValueError(dialect)

@@ -11,6 +11,10 @@ the profile's kinematic model, mm / rad) with the interpolation of the move into
 - tool-tip interpolation (``TIP``): under TCP (Heidenhain ``M128`` / ``FUNCTION TCPM``,
   Sinumerik ``TRAORI``, Fanuc ``G43.4``, the profile's ``tcp_on``) the tip moves on the
   straight line between the programmed tips while the rotary axes move linearly;
+- probing moves (``PROBE``: LinuxCNC ``G38.2``..``G38.5``, Fanuc ``G31``, Sinumerik
+  ``MEAS=``/``MEAW=``, Heidenhain ``TCH PROBE 4`` MEASURING IN 3-D, which returns by its
+  ``MB``): joint interpolation to the programmed end, the trigger being the judge's
+  (``postproc calibrate verify``);
 - tilted work planes (``PLANE SPATIAL``/``PLANE VECTOR``, ``CYCLE800``, ``G68.2``): X Y Z
   are the tip in the plane's frame; the rotary axes stay where the plane put them (its
   ``TURN``/``G53.1``/``CYCLE800`` swivel is a joint move of the rotary axes alone, after
@@ -42,8 +46,9 @@ from postproc.emit.readback import arc_points
 from postproc.emit.setup import resolve_setup
 
 JOINT, TIP = 0, 1  # interpolation of a move
-RAPID, FEED, CONTROL, TOOL_CHANGE = 0, 1, 2, 3  # kind of a move
-KIND_NAMES = {RAPID: "rapid", FEED: "feed", CONTROL: "control move", TOOL_CHANGE: "tool change"}
+RAPID, FEED, CONTROL, TOOL_CHANGE, PROBE = 0, 1, 2, 3, 4  # kind of a move
+KIND_NAMES = {RAPID: "rapid", FEED: "feed", CONTROL: "control move", TOOL_CHANGE: "tool change",
+              PROBE: "probing move"}
 ARC_SAGITTA = 1e-3  # mm: chords of circular blocks
 
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)"
@@ -252,9 +257,11 @@ class _Ctl:
 class _Program:
     """Collects the end points while the control model reads the program."""
 
-    def __init__(self, mach: _Machine, lengths, default_length: float, source: str):
+    def __init__(self, mach: _Machine, lengths, default_length: float, source: str,
+                 offsets=None):
         self.mach = mach
         self.lengths = lengths
+        self.offsets = dict(offsets or {})  # offset register lengths, where not physical
         self.default_length = default_length
         self.source = source
         self.ctl = _Ctl(length=default_length)
@@ -275,7 +282,16 @@ class _Program:
         c = self.ctl
         if not c.comp:
             return 0.0
-        return c.length if c.comp_value is None else c.comp_value
+        if c.comp_value is None:
+            return float(self.offsets.get(c.tool, c.length))
+        return c.comp_value
+
+    def register(self, tool: int) -> float:
+        """The length in the offset register of ``tool`` (``G43 H``): ``offsets``, else
+        the tool's physical length."""
+        if tool in self.offsets:
+            return float(self.offsets[tool])
+        return float(self.lengths.get(tool, self.default_length))
 
     def current_q(self) -> np.ndarray:
         """Machine joints of the last end point (resolved now if still pending)."""
@@ -429,19 +445,23 @@ class _Program:
 
 def simulate_program(text: str, machine, *, source: str = "<program>",
                      tool_lengths: dict[int | None, float] | None = None,
-                     default_length: float | None = None) -> Simulation:
+                     default_length: float | None = None,
+                     offset_lengths: dict[int | None, float] | None = None) -> Simulation:
     """Every motion the control makes for ``text`` (a program for ``machine``'s dialect).
 
     ``tool_lengths``: physical tool length (mm) by tool number; tools not in it (and the
     tool in the spindle before the first change) get ``default_length`` (default: the
-    profile's ``tool_length``). Unsupported constructs that move or transform the axes are
-    a :class:`UserError` naming the line (the simulation refuses rather than guesses)."""
+    profile's ``tool_length``). ``offset_lengths``: the length the control's offset
+    register holds (``TOOL CALL``, ``G43 H``, ``D1``) by tool number where it is not the
+    physical length (e.g. 0 for a probe whose length the axis values carry). Unsupported
+    constructs that move or transform the axes are a :class:`UserError` naming the line
+    (the simulation refuses rather than guesses)."""
     letters = tuple(machine.letters)
     rotary = tuple(bool(r) for r in np.asarray(machine.rotary_mask))
     setup = resolve_setup(machine, letters, rotary)
     mach = _Machine(machine, letters, rotary)
     base = float(machine.tool_length if default_length is None else default_length)
-    prog = _Program(mach, dict(tool_lengths or {}), base, source)
+    prog = _Program(mach, dict(tool_lengths or {}), base, source, offset_lengths)
     if setup.dialect.name == "heidenhain":
         from postproc.emit.simulate_dialects import read_heidenhain
 

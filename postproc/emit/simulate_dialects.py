@@ -21,6 +21,7 @@ from postproc.emit.simulate import (
     _WORD,
     CONTROL,
     FEED,
+    PROBE,
     RAPID,
     arc_words,
     frame_from_vectors,
@@ -98,6 +99,7 @@ def read_heidenhain(text: str, prog, setup) -> None:
     tcp_off = {t.upper() for t in setup.tcp_off}
     pole = np.full(3, np.nan)
     cycle = None
+    touch: dict | None = None  # TCH PROBE 4 being defined
     shortest = False  # M126
     axes_by_letter = {a.letter: a for a in prog.mach.m.axes}
     wraps = {j for j, c in enumerate(prog.mach.letters) if prog.mach.rotary[j] and (
@@ -142,6 +144,9 @@ def read_heidenhain(text: str, prog, setup) -> None:
             continue
         if upper.startswith("CYCL CALL"):
             _hh_drill(prog, cycle, number, raw)
+            continue
+        if upper.startswith("TCH PROBE"):
+            touch = _hh_touch_probe(prog, touch, upper, number, raw)
             continue
         if upper.startswith("CC"):
             for letter, value in _WORD.findall(upper[2:]):
@@ -210,6 +215,47 @@ def read_heidenhain(text: str, prog, setup) -> None:
                 prog.move_program(number, end, kind)
         if call:
             _hh_drill(prog, cycle, number, raw)
+
+
+def _hh_touch_probe(prog, touch: dict | None, upper: str, number: int, raw: str
+                    ) -> dict | None:
+    """Touch probe cycle 4, MEASURING IN 3-D, the only one modelled: 4.0 starts it, 4.1
+    names the result parameter, 4.2 gives the probing direction (``IX IY IZ``, the active
+    coordinate system), 4.3 the longest path ``DIST``, the feed and the retraction ``MB``.
+    At 4.3 the probe moves from where it is along the direction by DIST (PROBE: the
+    simulation does not know where it triggers), then back by min(MB, DIST) (CONTROL).
+    Returns the cycle's state for the next line."""
+    m = re.match(r"TCH PROBE\s+(\d+)\.(\d+)", upper)
+    if m is None or m.group(1) != "4":
+        raise prog.error("this touch probe cycle is not modelled by the simulation (only"
+                         " TCH PROBE 4, MEASURING IN 3-D)", number, raw)
+    part = int(m.group(2))
+    if part == 0:
+        return {}
+    if touch is None:
+        raise prog.error(f"TCH PROBE 4.{part} without TCH PROBE 4.0", number, raw)
+    if part == 2:
+        vec = dict(re.findall(rf"\bI([XYZ])\s*({_NUMBER})", upper))
+        touch["direction"] = np.array([float(vec.get(c, 0.0)) for c in "XYZ"])
+    elif part == 3:
+        dist = re.search(rf"\bDIST\s*({_NUMBER})", upper)
+        mb = re.search(rf"\bMB\s*({_NUMBER})", upper)
+        u = touch.get("direction")
+        if dist is None or u is None or not np.linalg.norm(u) > 0:
+            raise prog.error("TCH PROBE 4.3 without a direction (4.2) or DIST", number, raw)
+        u = u / np.linalg.norm(u)
+        path = abs(float(dist.group(1)))
+        back = path if mb is None else min(abs(float(mb.group(1))), path)
+        lin = prog.mach.lin
+        prog.blocks += 1
+        end = prog.prog.copy()
+        end[lin] = end[lin] + path * u
+        prog.move_program(number, end, PROBE)
+        ret = end.copy()
+        ret[lin] = end[lin] - back * u
+        prog.move_program(number, ret, CONTROL)
+        return None
+    return touch
 
 
 def _hh_plane(prog, upper: str, number: int, raw: str) -> None:
@@ -294,9 +340,14 @@ def read_iso(text: str, prog, setup) -> None:
             mods = {m.group(1): m.group(2) for m in re.finditer(
                 r"([A-Z])\s*=\s*(DC|ACP|ACN)\s*\(", line)}
             line = _MODULO.sub(r"\1\2", line)
+        probe = False  # a probing block: G31 (Fanuc), MEAS= / MEAW= (Sinumerik)
         if sinumerik:
             line = re.sub(r'MSG\s*\([^)]*\)', " ", line)
             line = re.sub(r'T\s*=\s*"[^"]*"', " T0 ", line)
+            line = re.sub(r'"[^"]*"', " ", line)  # string literals (WRITE, ...): no words
+            if re.search(r"\bMEA[SW]\s*=\s*\d", line):
+                probe = True
+                line = re.sub(r"\bMEA[SW]\s*=\s*\d+", " ", line)
         else:
             line = _PAREN.sub(" ", line)
         line = line.split(";", 1)[0].strip()
@@ -354,6 +405,10 @@ def read_iso(text: str, prog, setup) -> None:
                 ctl.plane = {17.0: 2, 18.0: 1, 19.0: 0}[g]
             elif g == 80.0:
                 ctl.cycle = None
+            elif g in (38.2, 38.3, 38.4, 38.5) and not fanuc and not sinumerik:
+                ctl.motion = "PROBE"  # LinuxCNC: G38.x is a motion mode
+            elif g == 31.0 and fanuc:
+                probe = True  # the skip function, this block only
             elif g in (73.0, 74.0, 76.0) or 81.0 <= g <= 89.0:
                 ctl.cycle = ctl.cycle or {"initial": None}
                 ctl.motion = "CYCLE"
@@ -368,7 +423,7 @@ def read_iso(text: str, prog, setup) -> None:
         if 43.0 in gs or 43.4 in gs or 43.5 in gs:
             # H0 is the zero offset (LinuxCNC, Fanuc); no H: the loaded tool's length
             value = (None if not hword else 0.0 if hword[0] == 0
-                     else float(prog.lengths.get(hword[0], prog.default_length)))
+                     else prog.register(hword[0]))
             prog.comp_change(number, True, value, immediate=fanuc and not has_axes)
         if 49.0 in gs:
             if ctl.mode == "tcp" and (fanuc or "G49" in tcp_off):
@@ -437,7 +492,9 @@ def read_iso(text: str, prog, setup) -> None:
             for w in arc_words(prog, end, center, ctl.plane, ctl.motion == "G3"):
                 prog.move_program(number, w, FEED)
             continue
-        prog.move_program(number, end, RAPID if ctl.motion == "G0" else FEED)
+        kind = PROBE if (probe or ctl.motion == "PROBE") else (
+            RAPID if ctl.motion == "G0" else FEED)
+        prog.move_program(number, end, kind)
         if mcall is not None:
             prog.drill(number, mcall["top"], mcall["bottom"], mcall["retract"])
 
