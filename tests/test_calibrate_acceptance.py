@@ -24,29 +24,59 @@ def location_only(request):
 
 def test_location_errors_identified_within_three_sigma(location_only):
     o = location_only
-    assert o.touches <= 60
+    assert o.touches <= 60 * o.setups  # the design's budget per setup
+    assert o.setups == (3 if o.machine == "grob-g550" else 2 if o.machine in HEAD else 1)
     assert o.violations == [], o.violations
     assert o.worst_z <= 3.0
     assert o.worst_u_um <= 2.0
     assert o.worst_u_urad <= 10.0
 
 
-def test_compensation_with_the_identified_map(location_only, request):
-    """>= 95% less RMS tool-tip error on the true machine. On the head machines one probe
-    length cannot tell the spindle squareness from the head and table offsets (named in
-    the report); what is left is a constant part offset, which setting the work offset
-    removes, so there the criterion is taken after it (see docs/calibration.md). On
-    grob-g550 the XY squareness C0Y cannot be told from the A head's tilt C0A with one
-    sphere: the criterion is not met there (known, strict xfail)."""
+def test_compensation_with_the_identified_map(location_only):
+    """>= 95% less RMS tool-tip error on the true machine. The head machines are measured
+    in several setups (acceptance.SETUPS): a second probe length separates the spindle
+    squareness from the head's offsets, on grob-g550 the sphere raised by 150 mm the XY
+    squareness C0Y from the A head's tilt C0A. What the probe's noise leaves there is
+    mostly a constant part offset (the offsets' sigma is 1-1.6 um): >= 90% as measured,
+    >= 95% after setting the work offset (docs/calibration.md)."""
     o = location_only
-    if o.machine == "grob-g550":
-        request.applymarker(pytest.mark.xfail(
-            strict=True, reason="C0Y not separable from C0A with one sphere"))
     for sample, (before, after, before_d, after_d) in o.rms.items():
         if o.machine in HEAD:
+            assert after <= 0.10 * before, (sample, before, after)
             assert after_d <= 0.05 * before_d, (sample, before_d, after_d)
         else:
             assert after <= 0.05 * before, (sample, before, after)
+
+
+@pytest.mark.parametrize("name,setups,separated", [
+    ("dmu-65-monoblock", ((0.0, 0.0), (0.0, 150.0)), {"A0S", "B0S"}),
+    ("grob-g550", ((0.0, 0.0), (0.0, 150.0), (150.0, 0.0)), {"A0S", "B0S", "C0Y"}),
+])
+def test_head_machine_setups_separate_what_one_sphere_cannot(name, setups, separated):
+    """One sphere position and probe length: the spindle squareness (and on grob-g550 the
+    XY squareness C0Y) are not separable. With the setups of acceptance.SETUPS they are
+    identified, and only the zero-angle errors of the axes stay combined."""
+    from postproc.calibrate.acceptance import ONE_SETUP, SETUPS, sphere_site
+    from postproc.calibrate.design import default_probe, make_plans
+    from postproc.calibrate.geometry import table_up
+    from postproc.machine import load_machine
+
+    assert SETUPS[name] == setups
+    m = load_machine(name)
+    results = {}
+    for label, which in (("one", ONE_SETUP), ("several", setups)):
+        probes = [default_probe(m, sphere_site(m) + rise * table_up(m), 25.0, 3.0,
+                                probe_length=m.tool_length + extra) for rise, extra in which]
+        plans = make_plans(m, probes)
+        assert sum(p.touch_count for p in plans) == 60 * len(which)
+        results[label] = plans[0]
+    one = {n.name for n, _ in results["one"].unobservable}
+    several = {n.name for n, _ in results["several"].unobservable}
+    assert separated <= one
+    assert not separated & several
+    assert separated <= {n.name for n in results["several"].identified}
+    assert all(n[0] == n[2] for n in several), several  # A0A, B0B, C0C: zero angles
+    assert results["several"].condition < 200.0
 
 
 @pytest.mark.skipif(RS274 is None, reason="LinuxCNC rs274 not installed")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.calibrate.design import default_probe, make_plan
+from postproc.calibrate.design import default_probe, make_plans
 from postproc.calibrate.geometry import table_up
 from postproc.calibrate.identify import Identification, identify
 from postproc.calibrate.program import probing_program
@@ -37,6 +37,15 @@ SPHERE_DIAMETER = 25.0
 STYLUS_DIAMETER = 3.0
 STYLUS_ERROR = 0.006  # mm, true minus nominal stylus diameter
 SPHERE_OFFSET = np.array([0.03, -0.02, 0.04])  # mm, true minus nominal sphere centre
+# The setups (programs, result files) of each machine: (raise of the sphere along its up
+# direction, mm; extra probe length, mm). One sphere position and probe length cannot
+# separate the spindle squareness (A0S, B0S) from the head's offsets, nor grob-g550's XY
+# squareness C0Y from the A head's tilt C0A: a second, 150 mm longer probe separates the
+# first, the sphere raised by 150 mm the second (docs/calibration.md). The design spends
+# 60 touches per setup.
+SETUPS = {"dmu-65-monoblock": ((0.0, 0.0), (0.0, 150.0)),
+          "grob-g550": ((0.0, 0.0), (0.0, 150.0), (150.0, 0.0))}
+ONE_SETUP = ((0.0, 0.0),)
 
 
 def sphere_site(machine) -> np.ndarray:
@@ -83,29 +92,43 @@ class Outcome:
     rms: dict  # sample -> (before um, after um)
     violations: list
     ident: Identification
-    program: str
+    program: str  # the first setup's
     result: str
+    programs: list | None = None  # every setup's
+    setups: int = 1
 
 
 def run_machine(name: str, seed: int = 0, components: bool = True,
                 samples: bool = True, samples_dir: Path | None = None,
-                base_tables: bool = False) -> Outcome:
+                base_tables: bool = False, setups=None, max_touches: int | None = None
+                ) -> Outcome:
     """One simulated calibration. ``base_tables``: fit with the truth's component tables
     as measured by a laser / ballbar (``measured_map``: plus instrument noise) as the
-    base map, the route to a full map."""
+    base map, the route to a full map. ``setups``: ((raise mm, extra probe length mm),
+    ...), default ``SETUPS`` of the machine (else one)."""
+    from postproc.calibrate.geometry import table_up
     from postproc.machine import load_machine
 
     machine = load_machine(name)
     dialect = machine.controller.dialect
-    probe = default_probe(machine, sphere_site(machine), SPHERE_DIAMETER, STYLUS_DIAMETER)
-    plan = make_plan(machine, probe)
-    text = probing_program(plan, dialect).text
+    setups = SETUPS.get(name, ONE_SETUP) if setups is None else setups
+    up = table_up(machine)
+    probes = [default_probe(machine, sphere_site(machine) + rise * up, SPHERE_DIAMETER,
+                            STYLUS_DIAMETER, probe_length=machine.tool_length + extra)
+              for rise, extra in setups]
+    plans = make_plans(machine, probes, max_touches=max_touches or 60)
     truth = truth_map(machine, seed, components)
-    setup = TrueSetup(truth, probe.sphere + SPHERE_OFFSET,
-                      probe.rho + STYLUS_ERROR / 2.0, 1e-3, seed)
-    run = run_program(machine, text, dialect, setup, probe.probe_length)
-    result = format_results(dialect, machine, run.touches, run.rotary_words)
-    touches = parse_results(result, f"<{dialect} result>", machine)
+    texts, results, touches, violations = [], [], [], []
+    for s, (plan, probe) in enumerate(zip(plans, probes, strict=True)):
+        text = probing_program(plan, dialect).text
+        setup = TrueSetup(truth, probe.sphere + SPHERE_OFFSET,
+                          probe.rho + STYLUS_ERROR / 2.0, 1e-3, seed + 1000 * s)
+        run = run_program(machine, text, dialect, setup, probe.probe_length)
+        result = format_results(dialect, machine, run.touches, run.rotary_words)
+        texts.append(text)
+        results.append(result)
+        violations += run.violations
+        touches.append(parse_results(result, f"<{dialect} result {s + 1}>", machine))
     base = None
     if base_tables:
         from postproc.compensate.synth import measured_map
@@ -113,7 +136,8 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
         meas = measured_map(truth, seed=seed + 5)
         base = ErrorMap(truth.machine, "<measured tables>", truth.names, {}, meas.tables,
                         truth.method, {})
-    ident = identify(machine, touches, probe_length=probe.probe_length, base=base)
+    ident = identify(machine, touches, probe_length=[p.probe_length for p in probes],
+                     base=base)
     expect = absorbed_truth(ident, truth)
     z = np.abs(ident.values - expect) / ident.uncertainty
     ang = np.array([n.angular for n in ident.names])
@@ -122,10 +146,10 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
         folder = samples_dir or bundled_samples()
         for s in SAMPLES:
             rms[s] = compensation_rms(machine, truth, ident.error_map, folder / s)
-    return Outcome(name, components, plan.touch_count, ident.condition, float(z.max()),
-                   float(ident.uncertainty[~ang].max() * 1e3),
-                   float(ident.uncertainty[ang].max() * 1e6), rms, run.violations, ident,
-                   text, result)
+    return Outcome(name, components, sum(p.touch_count for p in plans), ident.condition,
+                   float(z.max()), float(ident.uncertainty[~ang].max() * 1e3),
+                   float(ident.uncertainty[ang].max() * 1e6), rms, violations, ident,
+                   texts[0], results[0], texts, len(plans))
 
 
 def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Path
@@ -166,6 +190,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("machines", nargs="*", default=list(FIVE_AXIS))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--one-setup", action="store_true",
+                    help="one sphere position and probe length on every machine")
     args = ap.parse_args(argv)
     head = (f"{'machine':17s} {'truth':10s} {'touches':>7s} {'cond':>6s} {'max|z|':>7s}"
             f" {'u max um':>8s} {'u max urad':>10s}  RMS tool-tip error before -> after"
@@ -173,7 +199,8 @@ def main(argv: list[str] | None = None) -> None:
     print(head)
     for name in args.machines:
         for comp, base in ((False, False), (True, False), (True, True)):
-            o = run_machine(name, args.seed, comp, base_tables=base)
+            o = run_machine(name, args.seed, comp, base_tables=base,
+                            setups=ONE_SETUP if args.one_setup else None)
             parts = []
             for s, (b, a, bd, ad) in o.rms.items():
                 text = (f"{s.split('-')[0]} {b:.1f} -> {a:.2f} ({100 * (1 - a / b):.1f}%;"
@@ -187,10 +214,12 @@ def main(argv: list[str] | None = None) -> None:
                              f" {100 * (1 - cd / bd):.1f}%]")
                 parts.append(text)
             label = "raw+tables" if base else "raw" if comp else "loc-only"
+            label += f"/{o.setups}" if o.setups > 1 else ""
             print(f"{name:17s} {label:10s} {o.touches:7d}"
                   f" {o.condition:6.1f} {o.worst_z:7.2f} {o.worst_u_um:8.2f}"
                   f" {o.worst_u_urad:10.2f}  {'; '.join(parts)}"
                   + (f"  UNSAFE {o.violations[:2]}" if o.violations else ""))
+    print("(label/S: S setups, see SETUPS)")
     print(f"(seed {args.seed}; sphere D{SPHERE_DIAMETER:g}, stylus D{STYLUS_DIAMETER:g}"
           f" (+{STYLUS_ERROR * 1e3:g} um), repeatability 1 um; z against the identified"
           " combination of each error, see docs/calibration.md)")

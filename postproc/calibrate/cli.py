@@ -63,17 +63,28 @@ def _positions(text: str, machine) -> np.ndarray:
     return np.radians(np.array(rows))
 
 
-def _print_design(plan, stream) -> None:
+def _print_design(plans, stream) -> None:
+    plans = plans if isinstance(plans, list) else [plans]
+    plan = plans[0]
     m = plan.machine
     from postproc.calibrate.geometry import rotary_index
 
     letters = [m.axes[j].letter for j in rotary_index(m)]
-    print(f"design: {plan.rotary.shape[0]} rotary positions x {plan.probe.touches} touches"
-          f" = {plan.touch_count} touches; condition number {plan.condition:.1f}"
+    total = sum(p.touch_count for p in plans)
+    P = sum(p.rotary.shape[0] for p in plans)
+    setups = "" if len(plans) == 1 else f" in {len(plans)} setups"
+    print(f"design: {P} rotary positions x {plan.probe.touches} touches = {total}"
+          f" touches{setups}; condition number {plan.condition:.1f}"
           " (scaled Jacobian, angles per 100 mm)", file=stream)
-    for p, row in enumerate(plan.rotary):
-        print(f"  position {p + 1:2d}: " + " ".join(
-            f"{c}{math.degrees(v):8.3f}" for c, v in zip(letters, row, strict=True)), file=stream)
+    for s, pl in enumerate(plans):
+        if len(plans) > 1:
+            c = pl.probe.sphere
+            print(f" setup {s + 1}: sphere {c[0]:.3f} {c[1]:.3f} {c[2]:.3f}, probe length"
+                  f" {pl.probe.probe_length:g}", file=stream)
+        for p, row in enumerate(pl.rotary):
+            print(f"  position {p + 1:2d}: " + " ".join(
+                f"{c}{math.degrees(v):8.3f}" for c, v in zip(letters, row, strict=True)),
+                file=stream)
     print("identifiable: " + " ".join(n.name for n in plan.identified), file=stream)
     for err, combo in plan.unobservable:
         print(f"not separable: {err.name} ({_combo(err, combo)})", file=stream)
@@ -97,7 +108,9 @@ def _combo(err, combo) -> str:
 @user_errors
 def plan_cmd(
     machine: MachineOpt,
-    sphere: Annotated[str, Opt(help="sphere centre X,Y,Z (mm, workpiece frame)")],
+    sphere: Annotated[list[str], Opt(help="sphere centre X,Y,Z (mm, workpiece frame);"
+                                     " repeat for a setup per position (the sphere"
+                                     " raised or moved between the programs)")],
     sphere_diameter: Annotated[float, Opt(help="sphere diameter, mm")],
     stylus_diameter: Annotated[float, Opt(help="stylus ball diameter, mm")],
     output: OutputOpt = None,
@@ -105,18 +118,26 @@ def plan_cmd(
         help="rotary positions 'a1,b1;a2,b2;...' in degrees (rotary axes in profile order);"
         " default: the D-optimal design")] = None,
     touches: Annotated[int, Opt(help="touches per position (>= 5)")] = 5,
-    max_touches: Annotated[int, Opt(help="touch budget of the default design")] = 60,
-    probe_length: ProbeLengthOpt = None,
+    max_touches: Annotated[int, Opt(help="touch budget of the default design, per"
+                                    " setup")] = 60,
+    probe_length: Annotated[list[float] | None, Opt(
+        help="probe length to the stylus-ball centre, mm (machines with a tool-side rotary"
+        " axis); default: the profile's tool_length; repeat for a setup per probe"
+        " length")] = None,
     up: Annotated[str | None, Opt(help="direction stem -> sphere centre X,Y,Z;"
                                   " default: along the table axis")] = None,
-    tool: Annotated[int, Opt(help="tool number of the probe")] = 1,
+    tool: Annotated[int, Opt(help="tool number of the probe (the next numbers: the other"
+                             " probe lengths)")] = 1,
     result_file: Annotated[str, Opt(help="name of the result file the control writes")]
     = "calib_result.txt",
     program_number: Annotated[int, Opt(help="Fanuc: the O number of the probing program"
                                        " (1-7999; 8000-9999 are protected ranges)")] = 7001,
 ) -> None:
-    """Write the probing program (G-code of the machine's dialect) and print the design."""
-    from postproc.calibrate.design import default_probe, make_plan
+    """Write the probing program (G-code of the machine's dialect) and print the design.
+    Several --sphere / --probe-length values make several setups, designed together: one
+    program each (-o NAME.ngc, NAME-2.ngc, ...), run one after the other with the sphere
+    moved or the stylus changed in between, and fitted together (calibrate fit R1 R2 ...)."""
+    from postproc.calibrate.design import default_probe, make_plans
     from postproc.calibrate.program import probing_program
     from postproc.machine import load_machine
 
@@ -125,31 +146,57 @@ def plan_cmd(
         raise UserError(f"machine {m.name!r} has no rotary axis: nothing to calibrate")
     if not (sphere_diameter > 0 and stylus_diameter > 0):
         raise UserError("--sphere-diameter and --stylus-diameter must be positive")
-    probe = default_probe(m, _vector(sphere, "--sphere"), sphere_diameter, stylus_diameter,
-                          probe_length, None if up is None else _vector(up, "--up"),
-                          touches=touches)
-    pos = None if positions is None else _positions(positions, m)
-    plan = make_plan(m, probe, pos, max_touches)
+    spheres = [_vector(v, "--sphere") for v in sphere]
+    lengths = list(probe_length) if probe_length else [m.tool_length]
+    S = max(len(spheres), len(lengths))
+    if len(spheres) not in (1, S) or len(lengths) not in (1, S):
+        raise UserError(f"{len(spheres)} --sphere and {len(lengths)} --probe-length values:"
+                        " give one of each per setup, or one for all")
+    spheres = spheres * (S // len(spheres))
+    lengths = lengths * (S // len(lengths))
+    if S > 1 and positions is not None:
+        raise UserError("--positions: with one setup only (one --sphere, one"
+                        " --probe-length)")
+    if S > 1 and output is None:
+        raise UserError("several setups: give -o; the programs are written as NAME,"
+                        " NAME-2, ...")
+    probes = [default_probe(m, c, sphere_diameter, stylus_diameter, length,
+                            None if up is None else _vector(up, "--up"), touches=touches)
+              for c, length in zip(spheres, lengths, strict=True)]
+    pos = None if positions is None else [_positions(positions, m)]
+    plans = make_plans(m, probes, pos, max_touches)
     dialect = m.controller.dialect
-    name = "CALIB" if output is None else output.stem.upper().replace("-", "_")[:24]
-    if dialect == "fanuc" and not 1 <= program_number <= 7999:
+    if dialect == "fanuc" and not 1 <= program_number <= 8000 - S:
         raise UserError(f"--program-number {program_number}: use O1-O7999 (O8000-O9999 are"
                         " the edit-protected ranges; O9001-O9009 are M-code macros)")
-    prog = probing_program(plan, dialect, name=name, result_file=result_file, tool=tool,
-                           number=program_number)
-    if prog.violations:
-        line, what = prog.violations[0]
-        raise UserError(f"the planned program is not safe: line {line} {what}; move the"
-                        " sphere, give other --positions, or set [motion] home_z (the"
-                        " machine-coordinate safe position) higher")
-    text, fmt = prog.text, prog.format_file
-    if fmt is not None:
-        if output is None:
-            raise UserError("Heidenhain: give -o; the F-PRINT format file (.A) is written"
-                            " next to the program")
-        write_output(fmt, output.with_name(name + ".A"))
-    write_output(text, output)
-    _print_design(plan, sys.stderr)
+    distinct = sorted(set(lengths), key=lengths.index)
+    written = []
+    for s, plan in enumerate(plans):
+        suffix = "" if s == 0 else f"-{s + 1}"
+        out = None if output is None else output.with_name(output.stem + suffix
+                                                           + output.suffix)
+        name = "CALIB" if out is None else out.stem.upper().replace("-", "_")[:24]
+        rfile = Path(result_file)
+        rname = rfile.stem + suffix + rfile.suffix
+        prog = probing_program(plan, dialect, name=name, result_file=rname,
+                               tool=tool + distinct.index(lengths[s]),
+                               number=program_number + s)
+        if prog.violations:
+            line, what = prog.violations[0]
+            where = "" if S == 1 else f" ({out.name})"
+            raise UserError(f"the planned program{where} is not safe: line {line} {what};"
+                            " move the sphere, give other --positions, or set [motion]"
+                            " home_z (the machine-coordinate safe position) higher")
+        if prog.format_file is not None:
+            if out is None:
+                raise UserError("Heidenhain: give -o; the F-PRINT format file (.A) is"
+                                " written next to the program")
+        written.append((prog, out, name))
+    for prog, out, name in written:  # all checked before any file is written
+        if prog.format_file is not None:
+            write_output(prog.format_file, out.with_name(name + ".A"))
+        write_output(prog.text, out)
+    _print_design(plans, sys.stderr)
 
 
 def _load_base(path: Path | None, m):
@@ -163,29 +210,36 @@ def _load_base(path: Path | None, m):
 @calibrate_app.command("fit")
 @user_errors
 def fit_cmd(
-    results: Annotated[Path, typer.Argument(help="result file the control wrote (or CSV)")],
+    results: Annotated[list[Path], typer.Argument(help="result file(s) the control wrote"
+                                                  " (or CSV): one per setup")],
     machine: MachineOpt,
     output: OutputOpt = None,
     base_map: Annotated[Path | None, Opt(help="error map whose component tables (and"
                                          " unidentified constants) are kept")] = None,
     fmt: FormatOpt = "auto",
-    probe_length: ProbeLengthOpt = None,
+    probe_length: Annotated[list[float] | None, Opt(
+        help="probe length to the stylus-ball centre, mm (machines with a tool-side rotary"
+        " axis); default: the profile's tool_length; one per result file, or one for"
+        " all")] = None,
     repeatability: Annotated[float, Opt(help="probe repeatability, um (1 sigma): touches"
                                         " scattering much more are reported")] = 1.0,
 ) -> None:
     """Fit the sphere centres and identify the location errors; write the error map
-    (stdout or -o) and the report (stderr)."""
+    (stdout or -o) and the report (stderr). Several result files (the setups of calibrate
+    plan) are fitted together, each with its own sphere centre and probe length."""
     from postproc.calibrate.identify import identify
     from postproc.calibrate.results import read_results
     from postproc.compensate.mapfile import format_error_map
     from postproc.machine import load_machine
 
     m = load_machine(machine)
-    touches = read_results(results, m, fmt)
-    ident = identify(m, touches, base=_load_base(base_map, m), probe_length=probe_length,
-                     repeatability=repeatability * 1e-3)
-    report = fit_report(m, ident, touches.line)
-    header = ["identified by postproc calibrate fit from " + str(results)]
+    sets = [read_results(r, m, fmt) for r in results]
+    lengths = None if not probe_length else (
+        probe_length[0] if len(probe_length) == 1 else list(probe_length))
+    ident = identify(m, sets if len(sets) > 1 else sets[0], base=_load_base(base_map, m),
+                     probe_length=lengths, repeatability=repeatability * 1e-3)
+    report = fit_report(m, ident, np.concatenate([t.line for t in sets]))
+    header = ["identified by postproc calibrate fit from " + " ".join(map(str, results))]
     header += [f"{n.name} = {v * _unit(n)[0]:.3f} +- {u * _unit(n)[0]:.3f} {_unit(n)[1]}"
                for n, v, u in zip(ident.names, ident.values, ident.uncertainty, strict=True)]
     write_output(format_error_map(ident.error_map, m, header), output)
@@ -212,9 +266,13 @@ def fit_report(m, ident, lines=None) -> str:
     for n, v, u in zip(ident.names, ident.values, ident.uncertainty, strict=True):
         f, unit = _unit(n)
         L.append(f"  {n.name:4s} {v * f:10.3f} {unit:4s} +- {u * f:.3f} (standard uncertainty)")
-    c, cu = ident.centre, ident.centre_uncertainty * 1e3
-    L.append(f"  sphere centre {c[0]:.4f} {c[1]:.4f} {c[2]:.4f} mm +- {cu[0]:.2f}"
-             f" {cu[1]:.2f} {cu[2]:.2f} um")
+    centres = ident.centres if ident.centres is not None else ident.centre[None]
+    uncs = (ident.centres_uncertainty if ident.centres_uncertainty is not None
+            else ident.centre_uncertainty[None])
+    for s, (c, cu) in enumerate(zip(centres, uncs * 1e3, strict=True)):
+        label = "" if len(centres) == 1 else f" (setup {s + 1})"
+        L.append(f"  sphere centre{label} {c[0]:.4f} {c[1]:.4f} {c[2]:.4f} mm +-"
+                 f" {cu[0]:.2f} {cu[1]:.2f} {cu[2]:.2f} um")
     for err, combo in ident.unobservable:
         L.append(f"not separable: {err.name} (kept at its base value; {_combo(err, combo)})")
     L.append("residual per touch (um, distance to the identified sphere minus its radius):")

@@ -177,30 +177,56 @@ def _information_blocks(machine, probe: ProbeSetup, rotary: np.ndarray, normals)
     return names, jac, np.array(shapes)
 
 
-def design_positions(machine, probe: ProbeSetup, max_touches: int = 60) -> np.ndarray:
-    """(P, r) rad: the default D-optimal positions (module docstring)."""
-    cand = candidate_positions(machine)
-    normals, _, _, feasible = _touch_geometry(machine, probe, cand)
-    cand, normals = cand[feasible], normals[feasible]
-    if cand.shape[0] < 2:
-        raise UserError("no feasible rotary positions for this sphere: move it nearer the"
-                        " rotary axes or inside the travel, or give --positions")
-    names, jac, shapes = _information_blocks(machine, probe, cand, normals)
-    W = _whitening(shapes)
-    obs = observability(jac, names, W)
-    keep = [names.index(n) for n in obs.identified] + [len(names) + i for i in range(3)]
-    scale = column_scale(names)[keep]
+def _padded(jac: np.ndarray, n: int, s: int, S: int) -> np.ndarray:
+    """(3P, n + 3S): a setup's Jacobian (3P, n + 3) with its sphere columns at setup s."""
+    out = np.zeros((jac.shape[0], n + 3 * S))
+    out[:, :n] = jac[:, :n]
+    out[:, n + 3 * s:n + 3 * s + 3] = jac[:, n:]
+    return out
+
+
+def design_setups(machine, probes: list, max_touches: int = 60) -> list[np.ndarray]:
+    """[(P_s, r) rad]: the default positions of every setup (``probes``: one
+    ProbeSetup per program, each with its own sphere centre), chosen together (module
+    docstring) from the candidates of all setups, the home position of each first,
+    until ``max_touches`` per setup are spent (in all: the greedy choice may give one
+    setup more positions than another)."""
+    S = len(probes)
+    pool, pool_setup, jacs, shapes = [], [], [], []
+    names = candidate_names(machine)
+    n = len(names)
+    for s, probe in enumerate(probes):
+        cand = candidate_positions(machine)
+        normals, _, _, feasible = _touch_geometry(machine, probe, cand)
+        cand, normals = cand[feasible], normals[feasible]
+        if cand.shape[0] < 2:
+            raise UserError("no feasible rotary positions for this sphere: move it nearer"
+                            " the rotary axes or inside the travel, or give --positions")
+        _, jac, sh = _information_blocks(machine, probe, cand, normals)
+        pool.append(cand)
+        pool_setup.append(np.full(cand.shape[0], s))
+        jacs.append(_padded(jac, n, s, S))
+        shapes.append(sh)
+    cand = np.vstack(pool)
+    where = np.concatenate(pool_setup)
+    jac = np.vstack(jacs)
+    W = _whitening(np.concatenate(shapes))
+    obs = observability(jac, names, W, spheres=S)
+    keep = [names.index(x) for x in obs.identified] + [n + i for i in range(3 * S)]
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * S)])[keep]
     blocks = (W @ jac[:, keep] * scale).reshape(cand.shape[0], 3, len(keep))
     info_each = np.einsum("pia,pib->pab", blocks, blocks)
-    budget = max(2, max_touches // probe.touches)
-    home = np.flatnonzero(np.all(np.abs(cand) < 1e-12, axis=1))
-    chosen = [int(home[0])] if home.size else []
+    touches = probes[0].touches
+    budget = S * max(2, max_touches // touches)  # max_touches per setup
+    home = np.all(np.abs(cand) < 1e-12, axis=1)
+    chosen = [int(np.flatnonzero(home & (where == s))[0]) for s in range(S)
+              if np.any(home & (where == s))]
     info = sum((info_each[i] for i in chosen), np.zeros((len(keep), len(keep))))
     ridge = 1e-9 * np.trace(info_each.sum(axis=0)) / len(keep) * np.eye(len(keep))
     # D-optimal until the information matrix has full rank, then the position that most
     # lowers the largest standard uncertainty relative to its target (U_LENGTH, U_ANGLE)
-    target = np.array([U_ANGLE * LEVER_MM if n.angular else U_LENGTH
-                       for n in obs.identified] + [np.inf] * 3)
+    target = np.array([U_ANGLE * LEVER_MM if x.angular else U_LENGTH
+                       for x in obs.identified] + [np.inf] * 3 * S)
 
     def worst(m: np.ndarray) -> float:
         cov = np.linalg.inv(m)
@@ -218,20 +244,30 @@ def design_positions(machine, probe: ProbeSetup, max_touches: int = 60) -> np.nd
                 best, best_val = i, val
         chosen.append(best)
         info = info + info_each[best]
-    out = cand[sorted(chosen, key=lambda i: tuple(np.round(cand[i], 9)))]
+    out = []
+    for s in range(S):
+        mine = [i for i in chosen if where[i] == s]
+        if len(mine) < 2:
+            raise UserError(f"setup {s + 1} gets fewer than two rotary positions from the"
+                            " touch budget: raise --max-touches")
+        out.append(cand[sorted(mine, key=lambda i: tuple(np.round(cand[i], 9)))])
     return out
 
 
-def make_plan(machine, probe: ProbeSetup, positions: np.ndarray | None = None,
-              max_touches: int = 60) -> Plan:
-    """The plan at ``positions`` (P, r) rad, or at the default design."""
+def design_positions(machine, probe: ProbeSetup, max_touches: int = 60) -> np.ndarray:
+    """(P, r) rad: the default D-optimal positions (module docstring)."""
+    return design_setups(machine, [probe], max_touches)[0]
+
+
+def _check_probe(probe: ProbeSetup) -> None:
     if probe.touches < 5:
         raise UserError("--touches: at least 5 per sphere position (4 unknowns, 1 check)")
     if (probe.rho + probe.clearance) * math.cos(probe.elevation) < probe.rho + 1.0:
         raise UserError("the clearance is too small for the touch elevation: the descent"
                         " to a touch's start would graze the sphere")
-    if positions is None:
-        positions = design_positions(machine, probe, max_touches)
+
+
+def _geometry_at(machine, probe: ProbeSetup, positions: np.ndarray):
     positions = np.atleast_2d(np.asarray(positions, dtype=float))
     normals, joints, approach, feasible = _touch_geometry(machine, probe, positions)
     if not np.all(feasible):
@@ -239,12 +275,41 @@ def make_plan(machine, probe: ProbeSetup, positions: np.ndarray | None = None,
         deg = ", ".join(f"{machine.axes[j].letter}{math.degrees(v):g}"
                         for j, v in zip(rotary_index(machine), positions[bad], strict=True))
         raise UserError(f"rotary position {bad + 1} ({deg}) is not feasible: a touch would"
-                        " come within 40 degrees of the sphere's stem or a move leaves the"
-                        " axis limits")
-    names, jac, shapes = _information_blocks(machine, probe, positions, normals)
-    obs = observability(jac, names, _whitening(shapes))
-    return Plan(machine, probe, positions, normals, joints, approach, obs.identified,
-                obs.unobservable, obs.condition)
+                        " come within 40 degrees of the sphere's stem, the probe's axis"
+                        " would meet the table, or a move leaves the axis limits")
+    return positions, normals, joints, approach
+
+
+def make_plan(machine, probe: ProbeSetup, positions: np.ndarray | None = None,
+              max_touches: int = 60) -> Plan:
+    """The plan at ``positions`` (P, r) rad, or at the default design."""
+    return make_plans(machine, [probe], None if positions is None else [positions],
+                      max_touches)[0]
+
+
+def make_plans(machine, probes: list, positions: list | None = None,
+               max_touches: int = 60) -> list[Plan]:
+    """One plan per setup (``probes``; ``positions``: per setup (P_s, r) rad, or None for
+    the joint default design), each carrying the identified and unobservable errors and
+    the condition number of all setups together."""
+    for probe in probes:
+        _check_probe(probe)
+    if positions is None:
+        positions = design_setups(machine, probes, max_touches)
+    S = len(probes)
+    geo = [_geometry_at(machine, probe, pos) for probe, pos in zip(probes, positions,
+                                                                     strict=True)]
+    names = candidate_names(machine)
+    jacs, shapes = [], []
+    for s, (probe, (pos, normals, _, _)) in enumerate(zip(probes, geo, strict=True)):
+        _, jac, sh = _information_blocks(machine, probe, pos, normals)
+        jacs.append(_padded(jac, len(names), s, S))
+        shapes.append(sh)
+    obs = observability(np.vstack(jacs), names, _whitening(np.concatenate(shapes)),
+                        spheres=S)
+    return [Plan(machine, probe, pos, normals, joints, approach, obs.identified,
+                 obs.unobservable, obs.condition)
+            for probe, (pos, normals, joints, approach) in zip(probes, geo, strict=True)]
 
 
 def default_probe(machine, sphere, sphere_diameter: float, stylus_diameter: float,
@@ -255,5 +320,5 @@ def default_probe(machine, sphere, sphere_diameter: float, stylus_diameter: floa
                       float(stylus_diameter), length, u / np.linalg.norm(u), **kw)
 
 
-__all__ = ["Plan", "ProbeSetup", "default_probe", "design_positions", "linear_index",
-           "make_plan"]
+__all__ = ["Plan", "ProbeSetup", "default_probe", "design_positions", "design_setups",
+           "linear_index", "make_plan", "make_plans"]

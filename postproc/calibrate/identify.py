@@ -13,6 +13,12 @@ machine's tip on c at p's rotary angles, pushed through the nominal FK,
 stage 1). The standard uncertainties come from the pooled residuals of both stages
 (the variance of one touch, estimated from N - P - n degrees of freedom).
 
+Several setups (result files) can be fitted together: each has its own probe length and
+its own sphere centre (a second stylus length, the sphere raised or moved between the
+programs); the location errors are common. Two probe lengths separate the spindle
+squareness from the head's offsets, two sphere heights the XY squareness from a head
+axis's tilt (docs/calibration.md).
+
 Errors the design cannot separate are found before the fit from the scaled Jacobian
 (a greedy rank test in a fixed priority order: offsets and tilts of the rotary axes, then
 squareness, spindle squareness, zero-angle errors); each is reported with the combination
@@ -69,6 +75,18 @@ class SphereFits:
     shapes: np.ndarray  # (P, 3, 3) (J^T J)^-1 of the centre: covariance / sigma^2
     rotary: np.ndarray  # (P, r) rad
     count: np.ndarray  # (P,) touches
+    setup: np.ndarray | None = None  # (P,) setup (result file) of each position
+
+
+def join_fits(fits: list[SphereFits]) -> SphereFits:
+    """The positions of several setups, in order, with their setup index."""
+    if len(fits) == 1:
+        f = fits[0]
+        return SphereFits(f.centres, f.radii, f.residuals, f.shapes, f.rotary, f.count,
+                          np.zeros(f.centres.shape[0], dtype=int))
+    return SphereFits(*(np.concatenate([getattr(f, a) for f in fits]) for a in (
+        "centres", "radii", "residuals", "shapes", "rotary", "count")),
+        np.concatenate([np.full(f.centres.shape[0], s) for s, f in enumerate(fits)]))
 
 
 def fit_sphere(points: np.ndarray, iterations: int = 8):
@@ -223,17 +241,19 @@ class Observability:
     condition: float  # of the scaled, whitened Jacobian of identified + sphere centre
 
 
-def observability(jac: np.ndarray, names: list, whiten: np.ndarray | None = None
-                  ) -> Observability:
-    """Greedy rank test on the columns of ``jac`` (3P, n + 3): the sphere centre first,
-    then ``names`` in order; a column that adds no independent direction (relative
-    singular value < RANK_TOL) is unobservable and is expressed in the kept ones."""
-    scale = column_scale(names)
+def observability(jac: np.ndarray, names: list, whiten: np.ndarray | None = None,
+                  spheres: int = 1) -> Observability:
+    """Greedy rank test on the columns of ``jac`` (3P, n + 3S): the sphere centres (S of
+    them, the last columns) first, then ``names`` in order; a column that adds no
+    independent direction (relative singular value < RANK_TOL) is unobservable and is
+    expressed in the kept ones."""
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * spheres)])
     js = jac * scale
     if whiten is not None:
         js = whiten @ js
     n = len(names)
-    keep = [n, n + 1, n + 2]
+    cen = list(range(n, n + 3 * spheres))
+    keep = list(cen)
     for j in range(n):
         trial = js[:, keep + [j]]
         s = np.linalg.svd(trial / np.linalg.norm(trial, axis=0), compute_uv=False)
@@ -241,9 +261,11 @@ def observability(jac: np.ndarray, names: list, whiten: np.ndarray | None = None
             keep.append(j)
     ident = sorted(j for j in keep if j < n)
     unobs = []
-    basis = js[:, ident + [n, n + 1, n + 2]]
-    labels = [names[j].name for j in ident] + ["sphere X", "sphere Y", "sphere Z"]
-    lab_scale = np.concatenate([scale[ident], [1.0, 1.0, 1.0]])
+    basis = js[:, ident + cen]
+    labels = [names[j].name for j in ident] + [
+        f"sphere{'' if spheres == 1 else f' {s + 1}'} {c}" for s in range(spheres)
+        for c in "XYZ"]
+    lab_scale = np.concatenate([scale[ident], np.ones(3 * spheres)])
     for j in range(n):
         if j in ident:
             continue
@@ -263,7 +285,7 @@ class Identification:
     names: list
     values: np.ndarray
     uncertainty: np.ndarray
-    centre: np.ndarray
+    centre: np.ndarray  # (3,) the first setup's sphere centre
     centre_uncertainty: np.ndarray
     sigma_touch: float  # mm, estimated repeatability of one touch
     dof: int
@@ -275,6 +297,8 @@ class Identification:
     iterations: int
     error_map: ErrorMap
     notes: list = field(default_factory=list)
+    centres: np.ndarray | None = None  # (S, 3) every setup's sphere centre
+    centres_uncertainty: np.ndarray | None = None  # (S, 3)
 
     def value(self, name: str) -> float:
         return float(self.values[[n.name for n in self.names].index(name)])
@@ -293,54 +317,93 @@ def _whitening(shapes: np.ndarray) -> np.ndarray:
 MODEL_MISMATCH = 2.5  # touch sigma / probe repeatability above which the fit warns
 
 
-def identify(machine, touches: Touches, *, base: ErrorMap | None = None,
-             probe_length: float | None = None, max_iterations: int = 8,
+def _as_setups(touches, probe_length, machine) -> list[tuple[Touches, float]]:
+    """[(touches, probe length)] of one Touches or a list of them; ``probe_length`` one
+    value (or None: the profile's tool_length) for all, or one per setup."""
+    sets = list(touches) if isinstance(touches, (list, tuple)) else [touches]
+    if probe_length is None or np.isscalar(probe_length):
+        lengths = [machine.tool_length if probe_length is None else float(probe_length)] * len(sets)
+    else:
+        lengths = [float(v) for v in probe_length]
+    if len(lengths) != len(sets):
+        raise UserError(f"{len(sets)} result files but {len(lengths)} probe lengths: give"
+                        " one --probe-length per result file (or one for all)")
+    return list(zip(sets, lengths, strict=True))
+
+
+def _setup_centres(machine, base, current, setups, counts) -> np.ndarray:
+    return np.vstack([model_centres(machine, base, current, t, length, c)
+                      for (t, length), c in zip(setups, counts, strict=True)])
+
+
+def _setup_jacobian(machine, base, names, values, setups, counts) -> np.ndarray:
+    return np.vstack([touch_jacobian(machine, base, names, values, t, length, c)
+                      for (t, length), c in zip(setups, counts, strict=True)])
+
+
+def identify(machine, touches, *, base: ErrorMap | None = None,
+             probe_length=None, max_iterations: int = 8,
              repeatability: float = 1e-3) -> Identification:
-    """Stage 1 and 2 (module docstring) on ``touches``; ``base`` gives the component
-    tables (and starting constants) of the model; returns an Identification whose
-    ``error_map`` is ``base`` with the identified constants. ``repeatability`` (mm, 1
-    sigma) is the probe's: touches that scatter much more about the model mean errors
-    the model lacks, and a note says so."""
-    length = machine.tool_length if probe_length is None else float(probe_length)
+    """Stage 1 and 2 (module docstring) on ``touches`` (one Touches, or a list: one per
+    setup, each with its own probe length from ``probe_length`` and its own sphere
+    centre); ``base`` gives the component tables (and starting constants) of the model;
+    returns an Identification whose ``error_map`` is ``base`` with the identified
+    constants. ``repeatability`` (mm, 1 sigma) is the probe's: touches that scatter much
+    more about the model mean errors the model lacks, and a note says so."""
+    setups = _as_setups(touches, probe_length, machine)
     base = base if base is not None else empty_map(machine)
-    spheres = fit_spheres(machine, touches, length)
+    fits = [fit_spheres(machine, t, length) for t, length in setups]
+    counts = [f.centres.shape[0] for f in fits]
+    spheres = join_fits(fits)
+    S = len(setups)
     P = spheres.centres.shape[0]
-    if P < 2:
+    if min(counts) < 2:
         raise UserError("the result file has touches at only one rotary position; the"
-                        " location errors need several", Location(touches.source))
+                        " location errors need several",
+                        Location(setups[int(np.argmin(counts))][0].source))
     candidates = candidate_names(machine)
-    start = np.array([base.constant(n.name) for n in candidates])
-    centre = spheres.centres.mean(axis=0)
+    n_c = len(candidates)
+    centres = np.array([f.centres.mean(axis=0) for f in fits])
     W = _whitening(spheres.shapes)
     # what the design can separate is a property of the nominal geometry (the component
     # errors of a base map are small perturbations that must not make a null direction
     # look weakly observable)
-    jac = centre_jacobian(machine, empty_map(machine), candidates, np.zeros_like(start),
-                          spheres.rotary, centre, length)
-    obs = observability(jac, candidates, W)
+    blocks = []
+    for s, ((_, length), f) in enumerate(zip(setups, fits, strict=True)):
+        jac_s = centre_jacobian(machine, empty_map(machine), candidates, np.zeros(n_c),
+                                f.rotary, centres[s], length)
+        full = np.zeros((jac_s.shape[0], n_c + 3 * S))
+        full[:, :n_c] = jac_s[:, :n_c]
+        full[:, n_c + 3 * s:n_c + 3 * s + 3] = jac_s[:, n_c:]
+        blocks.append(full)
+    obs = observability(np.vstack(blocks), candidates, W, spheres=S)
     names = obs.identified
     values = np.array([base.constant(n.name) for n in names])
     keys = [n.name for n in names]
-    eye = np.tile(np.eye(3), (P, 1))  # d (c_p^model - c) / d c = -I
+    eye = np.zeros((3 * P, 3 * S))  # d (c_p^model - c_s(p)) / d c_s = -I
+    for p, s in enumerate(spheres.setup):
+        eye[3 * p:3 * p + 3, 3 * s:3 * s + 3] = np.eye(3)
+    where = spheres.setup
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007
         current = dict(zip(keys, values, strict=True))
-        g = model_centres(machine, base, current, touches, length, P)
-        jac = np.hstack([touch_jacobian(machine, base, names, values, touches, length, P),
+        g = _setup_centres(machine, base, current, setups, counts)
+        jac = np.hstack([_setup_jacobian(machine, base, names, values, setups, counts),
                          -eye])
-        rw = W @ (g - centre).ravel()
+        rw = W @ (g - centres[where]).ravel()
         step, *_ = np.linalg.lstsq(W @ jac, -rw, rcond=None)
-        values = values + step[:-3]
-        centre = centre + step[-3:]
-        if np.all(np.abs(step) < np.concatenate([_steps(names) * 1e-4, [1e-9] * 3])):
+        values = values + step[:len(names)]
+        centres = centres + step[len(names):].reshape(S, 3)
+        if np.all(np.abs(step) < np.concatenate([_steps(names) * 1e-4, [1e-9] * 3 * S])):
             break
     current = dict(zip(keys, values, strict=True))
-    g = model_centres(machine, base, current, touches, length, P)
-    jac = np.hstack([touch_jacobian(machine, base, names, values, touches, length, P), -eye])
+    g = _setup_centres(machine, base, current, setups, counts)
+    jac = np.hstack([_setup_jacobian(machine, base, names, values, setups, counts), -eye])
     jw = W @ jac
-    rw = W @ (g - centre).ravel()
-    n_par = len(names) + 3
-    dof = len(touches) - 4 * P + 3 * P - n_par
+    rw = W @ (g - centres[where]).ravel()
+    n_par = len(names) + 3 * S
+    N = sum(len(t) for t, _ in setups)
+    dof = N - 4 * P + 3 * P - n_par
     rss = float(np.sum(spheres.residuals ** 2) + rw @ rw)
     notes = []
     if dof <= 0:
@@ -361,14 +424,18 @@ def identify(machine, touches: Touches, *, base: ErrorMap | None = None,
     emap = ErrorMap(machine.name, "<calibration>", emap.names, emap.constants, emap.tables,
                     emap.method, {**base.meta, "machine": machine.name})
     model = ErroneousMachine(machine, emap)
-    pts, _ = tip_axis(machine, touches.joints, length, model)
-    radius = float(np.average(spheres.radii, weights=spheres.count))
-    touch_res = np.linalg.norm(pts - centre, axis=1) - radius
-    scale = column_scale(names)
+    touch_res = []
+    for s, ((t, length), f) in enumerate(zip(setups, fits, strict=True)):
+        pts, _ = tip_axis(machine, t.joints, length, model)
+        radius = float(np.average(f.radii, weights=f.count))
+        touch_res.append(np.linalg.norm(pts - centres[s], axis=1) - radius)
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * S)])
     s = np.linalg.svd(jw * scale, compute_uv=False)
-    return Identification(names, values, unc[:-3], centre, unc[-3:], sigma, dof,
+    cu = unc[len(names):].reshape(S, 3)
+    return Identification(names, values, unc[:len(names)], centres[0], cu[0], sigma, dof,
                           float(s[0] / s[-1]), obs.unobservable, spheres,
-                          g - centre, touch_res, iterations, emap, notes)
+                          g - centres[where], np.concatenate(touch_res), iterations, emap,
+                          notes, centres, cu)
 
 
 @dataclass(frozen=True)
