@@ -9,9 +9,9 @@ import re
 import numpy as np
 import pytest
 
-from postproc.calibrate.acceptance import FIVE_AXIS, sphere_site
-from postproc.calibrate.design import default_probe, make_plan
-from postproc.calibrate.geometry import joints_for_tip
+from postproc.calibrate.acceptance import FIVE_AXIS, ONE_SETUP, SETUPS, sphere_site
+from postproc.calibrate.design import default_probe, make_plan, make_plans
+from postproc.calibrate.geometry import joints_for_tip, table_up
 from postproc.calibrate.program import DIALECTS, format_program, plan_moves, probing_program
 from postproc.calibrate.verify import (
     DEPTH_TOL,
@@ -28,26 +28,26 @@ from helpers import run_cli
 SPHERE_D, STYLUS_D = 25.0, 3.0
 
 
-@pytest.fixture(scope="module", params=FIVE_AXIS)
-def planned(request):
-    m = load_machine(request.param)
-    probe = default_probe(m, sphere_site(m), SPHERE_D, STYLUS_D)
-    plan = make_plan(m, probe)
-    return m, probe, plan, reference(m, probe.sphere, SPHERE_D, STYLUS_D)
-
-
 @pytest.mark.parametrize("dialect", DIALECTS)
-def test_every_dialect_passes_the_block_simulation(planned, dialect):
-    """The planned program of every bundled 5-axis machine in every dialect: every probing
-    move is seen (one per touch), touches the sphere along its normal, and no move comes
-    near the sphere, under it or its stem, or into the table."""
-    m, probe, plan, ref = planned
-    prog = probing_program(plan, dialect)
-    assert prog.violations == []
-    safety = verify_probing(m, prog.text, ref, probe.probe_length, dialect)
-    assert safety.findings == []
-    assert safety.probes == plan.touch_count
-    assert safety.samples > 1000
+@pytest.mark.parametrize("name", FIVE_AXIS)
+def test_every_dialect_passes_the_block_simulation(name, dialect):
+    """The default design of every bundled 5-axis machine, in every setup the acceptance
+    uses (acceptance.SETUPS: the head machines in two or three), written in every dialect:
+    every probing move is seen (one per touch), touches the sphere along its normal, and
+    no move comes near the sphere, under it or its stem, or into the table."""
+    m = load_machine(name)
+    setups = SETUPS.get(name, ONE_SETUP)
+    probes = [default_probe(m, sphere_site(m) + rise * table_up(m), SPHERE_D, STYLUS_D,
+                            probe_length=m.tool_length + extra) for rise, extra in setups]
+    plans = make_plans(m, probes, dialect=dialect)
+    for plan, probe in zip(plans, probes, strict=True):
+        prog = probing_program(plan, dialect)
+        assert prog.violations == []
+        ref = reference(m, probe.sphere, SPHERE_D, STYLUS_D)
+        safety = verify_probing(m, prog.text, ref, probe.probe_length, dialect)
+        assert safety.findings == []
+        assert safety.probes == plan.touch_count
+        assert safety.samples > 1000
 
 
 @pytest.mark.parametrize("dialect", DIALECTS)
@@ -221,3 +221,53 @@ def test_cli_verify(tmp_path):
     assert re.search(r"line \d+ \(\w[\w ]*\): ", r.stdout)
     r = run_cli("calibrate", "verify", str(out), *common, "--table", "10")
     assert r.returncode == 2 and "--table" in r.stderr
+
+
+def test_cli_two_probe_lengths_plan_verify_simulate_fit(tmp_path):
+    """dmu-65-monoblock (Sinumerik) in two setups, as a user runs it: plan writes one
+    program per probe length (the second probe is tool 2 and writes its own result
+    file), both pass calibrate verify, each is simulated with its own stylus, and fit on
+    both result files identifies the spindle squareness that one probe length cannot
+    separate."""
+    from postproc.calibrate.acceptance import truth_map
+    from postproc.compensate.mapfile import format_error_map
+
+    m = load_machine("dmu-65-monoblock")
+    site = sphere_site(m)
+    sphere = ",".join(f"{v:g}" for v in site)
+    truth = tmp_path / "truth.csv"
+    truth.write_text(format_error_map(truth_map(m, 5, False), m))
+    common = ["--machine", "dmu-65-monoblock"]
+    ball = ["--sphere-diameter", "25", "--stylus-diameter", "3"]
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *ball, "--probe-length",
+                "150", "--probe-length", "300", "-o", str(tmp_path / "probe.mpf"))
+    assert r.returncode == 0, r.stderr
+    assert "in 2 setups" in r.stderr and "not separable: A0S" not in r.stderr
+    assert re.search(r"identifiable: .*\bA0S\b.*\bB0S\b", r.stderr), r.stderr
+    for prog, length, tool, rfile in (("probe.mpf", "150", 1, "calib_result.txt"),
+                                      ("probe-2.mpf", "300", 2, "calib_result-2.txt")):
+        text = (tmp_path / prog).read_text()
+        assert re.search(rf"^N\d+ T{tool} D0$", text, re.M) and f'"{rfile}"' in text
+        stem = prog.split(".")[0].upper().replace("-", "_")
+        r = run_cli("calibrate", "verify", str(tmp_path / prog), *common, "--sphere", sphere,
+                    *ball, "--probe-length", length)
+        assert r.returncode == 0 and "result: OK" in r.stdout, r.stdout
+        r = run_cli("calibrate", "simulate", str(tmp_path / prog), *common, "--truth",
+                    str(truth), "--sphere", sphere, *ball, "--probe-length", length,
+                    "-o", str(tmp_path / f"{stem}.txt"))
+        assert r.returncode == 0, r.stderr
+    r = run_cli("calibrate", "fit", str(tmp_path / "PROBE.txt"), str(tmp_path / "PROBE_2.txt"),
+                *common, "--probe-length", "150", "--probe-length", "300", "-o",
+                str(tmp_path / "map.csv"))
+    assert r.returncode == 0, r.stderr
+    assert "sphere centre (setup 2)" in r.stderr and "not separable: A0S" not in r.stderr
+    values = {ln.split()[0]: ln.split() for ln in r.stderr.splitlines()
+              if re.match(r"\s+[A-Z]0[A-Z]\s", ln)}
+    truth_map5 = truth_map(m, 5, False)
+    for name in ("A0S", "B0S"):
+        got, unc = float(values[name][1]), float(values[name][4])
+        assert abs(got - truth_map5.constant(name) * 1e6) <= 4.0 * unc, (name, got, unc)
+    r = run_cli("calibrate", "fit", str(tmp_path / "PROBE.txt"), str(tmp_path / "PROBE_2.txt"),
+                *common, "--probe-length", "150", "--probe-length", "300",
+                "--probe-length", "200")
+    assert r.returncode == 2 and "one --probe-length per result file" in r.stderr

@@ -116,7 +116,7 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
     probes = [default_probe(machine, sphere_site(machine) + rise * up, SPHERE_DIAMETER,
                             STYLUS_DIAMETER, probe_length=machine.tool_length + extra)
               for rise, extra in setups]
-    plans = make_plans(machine, probes, max_touches=max_touches or 60)
+    plans = make_plans(machine, probes, max_touches=max_touches or 60, dialect=dialect)
     truth = truth_map(machine, seed, components)
     texts, results, touches, violations = [], [], [], []
     for s, (plan, probe) in enumerate(zip(plans, probes, strict=True)):

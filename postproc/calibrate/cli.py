@@ -164,8 +164,8 @@ def plan_cmd(
                             None if up is None else _vector(up, "--up"), touches=touches)
               for c, length in zip(spheres, lengths, strict=True)]
     pos = None if positions is None else [_positions(positions, m)]
-    plans = make_plans(m, probes, pos, max_touches)
     dialect = m.controller.dialect
+    plans = make_plans(m, probes, pos, max_touches, dialect=dialect)
     if dialect == "fanuc" and not 1 <= program_number <= 8000 - S:
         raise UserError(f"--program-number {program_number}: use O1-O7999 (O8000-O9999 are"
                         " the edit-protected ranges; O9001-O9009 are M-code macros)")

@@ -185,18 +185,28 @@ def _padded(jac: np.ndarray, n: int, s: int, S: int) -> np.ndarray:
     return out
 
 
-def design_setups(machine, probes: list, max_touches: int = 60) -> list[np.ndarray]:
+def _same_rotary(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a),) bool: rows of ``a`` (n, r) rad equal to ``b`` (r,) modulo a turn."""
+    d = np.angle(np.exp(1j * (a - b)))
+    return np.all(np.abs(d) < 1e-6, axis=1)
+
+
+def design_setups(machine, probes: list, max_touches: int = 60,
+                  exclude: list | None = None) -> list[np.ndarray]:
     """[(P_s, r) rad]: the default positions of every setup (``probes``: one
     ProbeSetup per program, each with its own sphere centre), chosen together (module
     docstring) from the candidates of all setups, the home position of each first,
     until ``max_touches`` per setup are spent (in all: the greedy choice may give one
-    setup more positions than another)."""
+    setup more positions than another). ``exclude``: per setup, rotary positions (r,)
+    rad not to use."""
     S = len(probes)
     pool, pool_setup, jacs, shapes = [], [], [], []
     names = candidate_names(machine)
     n = len(names)
     for s, probe in enumerate(probes):
         cand = candidate_positions(machine)
+        for bad in (exclude[s] if exclude else ()):
+            cand = cand[~_same_rotary(cand, np.asarray(bad))]
         normals, _, _, feasible = _touch_geometry(machine, probe, cand)
         cand, normals = cand[feasible], normals[feasible]
         if cand.shape[0] < 2:
@@ -287,15 +297,38 @@ def make_plan(machine, probe: ProbeSetup, positions: np.ndarray | None = None,
                       max_touches)[0]
 
 
+SAFE_REDESIGNS = 8  # rounds of the default design that drop positions found unsafe
+
+
 def make_plans(machine, probes: list, positions: list | None = None,
-               max_touches: int = 60) -> list[Plan]:
+               max_touches: int = 60, dialect: str | None = None) -> list[Plan]:
     """One plan per setup (``probes``; ``positions``: per setup (P_s, r) rad, or None for
     the joint default design), each carrying the identified and unobservable errors and
-    the condition number of all setups together."""
+    the condition number of all setups together. With ``dialect`` the default design
+    writes each setup's program in it and drops the positions whose moves its safety
+    checks refuse (``program.unsafe_positions``: e.g. where a Heidenhain ``M140 MB MAX``
+    retract on a head machine ends low, and the next rotary turn would swing the sphere
+    into the probe), then designs again."""
     for probe in probes:
         _check_probe(probe)
     if positions is None:
-        positions = design_setups(machine, probes, max_touches)
+        exclude: list[list] = [[] for _ in probes]
+        for _ in range(SAFE_REDESIGNS):
+            positions = design_setups(machine, probes, max_touches, exclude)
+            if dialect is None:
+                break
+            plans = _plans(machine, probes, positions)
+            from postproc.calibrate.program import unsafe_positions
+
+            bad = [unsafe_positions(plan, dialect) for plan in plans]
+            if not any(bad):
+                return plans
+            for s, rows in enumerate(bad):
+                exclude[s] += [positions[s][i] for i in rows]
+    return _plans(machine, probes, positions)
+
+
+def _plans(machine, probes: list, positions: list) -> list[Plan]:
     S = len(probes)
     geo = [_geometry_at(machine, probe, pos) for probe, pos in zip(probes, positions,
                                                                      strict=True)]

@@ -268,3 +268,27 @@ def unsafe_lines(plan: Plan, text: str, dialect: str) -> list[tuple[int, str]]:
     safety = verify_probing(machine, text, ref, probe.probe_length, dialect)
     out += [(f.line, f"{f.what} (calibrate verify)") for f in safety.findings]
     return sorted(out, key=lambda v: v[0])
+
+
+def unsafe_positions(plan: Plan, dialect: str) -> list[int]:
+    """Indices of the rotary positions of ``plan`` whose moves the program's checks
+    (``unsafe_lines``) refuse in ``dialect``: the position the machine is at, or turns
+    to, on each refused line (the turn home at the end: the last position)."""
+    from postproc.calibrate.geometry import rotary_index
+    from postproc.calibrate.readprobe import read_probe_program
+
+    text, _ = format_program(plan, plan_moves(plan), dialect)
+    bad = unsafe_lines(plan, text, dialect)
+    if not bad:
+        return []
+    prog = read_probe_program(text, plan.machine, dialect,
+                              probe_length=plan.probe.probe_length)
+    rot = prog.joints[:, rotary_index(plan.machine)]
+    out = set()
+    for line, _ in bad:
+        rows = np.flatnonzero(prog.line <= line)
+        here = rot[rows[-1]] if rows.size else np.full(rot.shape[1], np.nan)
+        d = np.angle(np.exp(1j * (plan.rotary - here)))
+        match = np.flatnonzero(np.all(np.abs(d) < 1e-5, axis=1))
+        out.add(int(match[0]) if match.size else plan.rotary.shape[0] - 1)
+    return sorted(out)
