@@ -408,15 +408,24 @@ def test_probing_program_safe_position_is_the_profiles():
 
 
 def test_cli_plan_refuses_an_unsafe_safe_position(tmp_path):
+    """xyzac-trt retracting with G28 (its home is mid-travel): given positions whose
+    transitions do not clear the sphere are refused; the default design drops such
+    positions and designs again (design.make_plans), so it writes a safe program."""
     toml = (REPO / "machines" / "xyzac-trt.toml").read_text().replace(
         "[motion]\n", '[motion]\nmachine_retract = "g28"\n')
     (tmp_path / "m.toml").write_text(toml)
     out = tmp_path / "p.ngc"
-    r = run_cli("calibrate", "plan", "--machine", str(tmp_path / "m.toml"), "--sphere",
-                "112,-7,-35", "--sphere-diameter", "25", "--stylus-diameter", "3", "-o",
-                str(out))
+    common = ["calibrate", "plan", "--machine", str(tmp_path / "m.toml"), "--sphere",
+              "112,-7,-35", "--sphere-diameter", "25", "--stylus-diameter", "3", "-o",
+              str(out)]
+    r = run_cli(*common, "--positions", "0,0;45,90")
     assert r.returncode == 2 and "not safe: line" in r.stderr and "home_z" in r.stderr
     assert not out.exists()
+    r = run_cli(*common)
+    assert r.returncode == 0, r.stderr
+    assert "G91 G28 Z0" in out.read_text() and "= 60 touches" in r.stderr
+    r = run_cli("calibrate", "verify", str(out), *common[2:10])
+    assert r.returncode == 0 and "result: OK" in r.stdout, r.stdout
 
 
 @pytest.mark.skipif(RS274 is None, reason="LinuxCNC rs274 not installed")

@@ -37,6 +37,7 @@ along its axis to clear the obstacle, how far below the table it is.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 
@@ -286,7 +287,7 @@ def verify_probing(machine, text: str, ref: SphereReference, probe_length: float
     if mach.controller.dialect == "heidenhain" and machine.has_tool_rotary:
         # TOOL CALL applies the tool table's length; the axis values carry the probe's
         # length here, so its table length is 0 (docs/calibration.md)
-        offsets = {tool: 0.0 for tool in range(0, 1000)}
+        offsets = {int(t): 0.0 for t in re.findall(r"\bTOOL CALL\s+(\d+)", text)}
     sim = simulate_program(text, mach, source=source, default_length=probe_length,
                            offset_lengths=offsets)
     return judge_probing(mach, sim, ref)
