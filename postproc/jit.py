@@ -24,3 +24,35 @@ def numba_enabled() -> bool:
         _FAILED = True
         return False
     return True
+
+
+def cached(dispatcher) -> bool:
+    """True when a numba ``dispatcher`` is compiled in this process or in numba's on-disk
+    cache (its first call loads rather than compiles); True when that cannot be told."""
+    try:
+        if dispatcher.signatures:
+            return True
+        cache = getattr(dispatcher, "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        return index is None or os.path.exists(index)
+    except Exception:  # noqa: BLE001 - numba internals moved: do not guess
+        return True
+
+
+def compile_text_kernels() -> float:
+    """Compile (or load) the text kernels, the program check's word scan and the reader's
+    number reader, and cache them on disk; returns the seconds it took."""
+    import time
+
+    import numpy as np
+
+    from postproc.emit import check
+    from postproc.emit._scankernel import scan
+    from postproc.parse import fastlane
+    from postproc.parse._numkernel import read_csv
+
+    t0 = time.perf_counter()
+    body = b"N10 G1 X1.5 Y-2. Z.25 F1000\n"
+    scan(np.frombuffer(body, dtype=np.uint8), check._POW10, check._CLASS)
+    read_csv(np.frombuffer(b"1.5,-2,3e2", dtype=np.uint8), np.empty(3), fastlane._POW10)
+    return time.perf_counter() - t0

@@ -95,17 +95,13 @@ def run_size(poses: int, announce: Callable[[str], None] | None = None) -> Itera
 def kernel_ready() -> bool:
     """True when the kernel is compiled in this process or cached on disk (so the first
     call does not compile). Asks numba's cache; True when that cannot be told."""
+    from postproc.jit import cached
+
     try:
         from postproc.compensate import _jitkernel
-
-        dispatcher = _jitkernel._solve
-        if dispatcher.signatures:
-            return True
-        cache = getattr(dispatcher, "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        return index is None or os.path.exists(index)
-    except Exception:  # numba internals moved: do not guess
+    except Exception:  # noqa: BLE001 - numba missing or broken: nothing will compile
         return True
+    return cached(_jitkernel._solve)
 
 
 def available() -> bool:
@@ -306,5 +302,9 @@ if __name__ == "__main__":
 
     if not available():
         sys.exit("postproc: numba is not available (or POSTPROC_NUMBA=0): nothing to compile")
+    from postproc.jit import compile_text_kernels
+
     seconds = compile_ahead()
     print(f"postproc: compensation kernel ready in {seconds:.1f} s (cached by numba)")
+    seconds = compile_text_kernels()
+    print(f"postproc: text kernels (program check, CL numbers) ready in {seconds:.1f} s")

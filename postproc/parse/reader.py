@@ -123,6 +123,13 @@ class _Reader:
         self.skipped = 0  # statements skipped under lenient because they do not parse
         self.fast = True
         self.kernel = fastlane.numbers_kernel(len(text))  # numba for large files
+        if self.kernel is not None:
+            from postproc.jit import cached
+
+            if not cached(self.kernel):
+                diag.note("compiling the CL number reader (numba; once per install, a few "
+                          "seconds; `python -m postproc.compensate.jitnewton` does it ahead "
+                          "of time)")
 
     # --- locations --------------------------------------------------------------------
     def location(self, line: int, col: int = 0) -> Location:
