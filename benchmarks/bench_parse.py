@@ -10,7 +10,8 @@ RSS. Target (issue 2): >= 400,000 lines/s and < 400 MB peak.
 
 ``--corpus``: every file of ``../shared/corpus/cl`` and ``../shared/corpus/cl-2``, read in
 this process (the grammar's parser built once first, as a long-running process or a
-batch has it), best of R runs: a table of lines, seconds (wall and CPU), lines/s and the
+batch has it; the statement caches emptied before every run, so each run is a first
+read of its file), best of R runs: a table of lines, seconds (wall and CPU), lines/s and the
 ratio to the target of 300,000 lines/s (issue 10). Files refused by default (NURBS,
 ROTABL, turning) are read with ``--lenient`` (their row says so); files refused either
 way are timed up to the refusal.
@@ -92,7 +93,7 @@ def corpus_table(shared: Path, runs: int) -> None:
     """Print the per-file read rates of both corpus folders."""
     from postproc.diagnostics import Diagnostics, UserError
     from postproc.parse import read_toolpath
-    from postproc.parse.grammar import shared_parser
+    from postproc.parse.grammar import clear_caches, shared_parser
 
     t0 = time.perf_counter()
     shared_parser()
@@ -120,6 +121,7 @@ def corpus_table(shared: Path, runs: int) -> None:
             note = note or ("--lenient" if policy == "lenient" else "")
             break
         for _ in range(runs):
+            clear_caches()  # a first read: no statement of this file seen before
             w, c = time.perf_counter(), time.process_time()
             try:
                 read_toolpath(path, diag=Diagnostics(quiet=True), policy=policy)

@@ -10,6 +10,7 @@ arcs of the run, so both give the same bits.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,6 +33,86 @@ _CIRCLE_WORDS = {"CLOCKWISE", "COUNTERCLOCKWISE", "CLW", "CCLW"}
 
 class Fallback(Exception):
     """A batch the vectorised path leaves to the line-by-line path (rare forms)."""
+
+
+@dataclass(frozen=True)
+class ArcBatch:
+    """``m`` CIRCLE/MOVARC statements as arrays, one row per arc in line order.
+
+    Built from records (:meth:`of`) or straight from the text of a run of plain lines
+    (:func:`postproc.parse.fastlane.arc_text`: no record per arc)."""
+
+    rows: np.ndarray  # (m,) int64: the GOTO row (of its run) that ends each arc
+    lines: np.ndarray  # (m,) int64: physical line of each statement
+    values: np.ndarray  # (m, 7) float64, file units: centre, axis, radius (NaN: none given)
+    nvalues: np.ndarray  # (m,) int64: numbers the statement gave (CIRCLE 6, 7 or 11)
+    movarc: np.ndarray  # (m,) bool: MOVARC (else CIRCLE)
+    angle: np.ndarray  # (m,) float64, degrees (MOVARC; 0 for CIRCLE)
+    times: np.ndarray  # (m,) float64: full turns (TIMES,n; else 0)
+    has_times: np.ndarray  # (m,) bool: a TIMES word was given
+    plain: np.ndarray  # (m,) bool: a form ``circle``/``movarc`` accept as it is
+    words: tuple | None = None  # (m,) tuples of CIRCLE minor words; None: none has any
+
+    @classmethod
+    def of(cls, rows, stmts: list) -> ArcBatch:
+        """The batch of records ``stmts`` (Circle/Movarc) ending at GOTO ``rows``."""
+        m = len(stmts)
+        values = np.full((m, 7), np.nan)
+        nvalues = np.zeros(m, dtype=np.int64)
+        movarc = np.zeros(m, dtype=bool)
+        angle = np.zeros(m)
+        times = np.zeros(m)
+        has_times = np.zeros(m, dtype=bool)
+        plain = np.zeros(m, dtype=bool)
+        words = []
+        for j, s in enumerate(stmts):
+            v = s.values[:7]
+            values[j, :len(v)] = v
+            nvalues[j] = len(s.values)
+            if isinstance(s, st.Movarc):
+                movarc[j] = True
+                angle[j] = s.angle
+                words.append(())
+            else:
+                words.append(s.words)
+                if s.times is not None:
+                    has_times[j] = True
+                    times[j] = s.times
+            plain[j] = ArcMoves.plain_arc(s)
+        return cls(np.asarray(rows, dtype=np.int64),
+                   np.array([s.line for s in stmts], dtype=np.int64), values, nvalues, movarc,
+                   angle, times, has_times, plain, tuple(words) if any(words) else None)
+
+    @staticmethod
+    def concat(a: ArcBatch | None, b: ArcBatch | None) -> ArcBatch | None:
+        """The arcs of both, in line order."""
+        if a is None or b is None:
+            return a if b is None else b
+        order = np.argsort(np.concatenate([a.lines, b.lines]), kind="stable")
+        words = None
+        if a.words is not None or b.words is not None:
+            both = (a.words or ((),) * len(a.lines)) + (b.words or ((),) * len(b.lines))
+            words = tuple(both[k] for k in order.tolist())
+        return ArcBatch(*(np.concatenate([x, y])[order] for x, y in (
+            (a.rows, b.rows), (a.lines, b.lines), (a.values, b.values),
+            (a.nvalues, b.nvalues), (a.movarc, b.movarc), (a.angle, b.angle),
+            (a.times, b.times), (a.has_times, b.has_times), (a.plain, b.plain))), words)
+
+
+def arc_records(lines, center, axis, radius, sweep, counts, start_indices) -> list[rec.Arc]:
+    """:class:`rec.Arc` records of ``m`` expanded arcs (arrays (m,) and (m, 3)); each
+    built without the frozen ``__init__`` (the same fields, about 5x faster)."""
+    out = []
+    new = object.__new__
+    Arc = rec.Arc
+    for ln, c, a, r, sw, k, s0 in zip(lines.tolist(), center.tolist(), axis.tolist(),
+                                      radius.tolist(), sweep.tolist(), counts.tolist(),
+                                      np.asarray(start_indices).tolist(), strict=True):
+        arc = new(Arc)
+        arc.__dict__.update(line=ln, center=tuple(c), axis=tuple(a), radius=r, sweep=sw,
+                            start_index=s0, end_index=s0 + k - 1)
+        out.append(arc)
+    return out
 
 
 class ArcMoves:
@@ -86,29 +167,30 @@ class ArcMoves:
                             s.line)
             self.rapid = False
         pts, axes, counts, records = self._arc_rows(
-            [s], self.pos[None, :], end, self.axis[None, :], end_axis)
+            ArcBatch.of([0], [s]), self.pos[None, :], end, self.axis[None, :], end_axis)
         k = len(pts)
         lines = np.full(k, s.line, dtype=np.int32)
         lines[-1] = goto_line
         start_index = self.count
         self._append(pts, axes, np.full(k, self.feed), np.full(k, rec.MoveKind.ARC, np.uint8),
                      lines)
-        self.arcs.append(records(0, start_index))
+        self.arcs.extend(records(np.array([start_index])))
 
     # --- many arcs ----------------------------------------------------------------------
-    def _arc_rows(self, stmts: list, starts: np.ndarray, ends: np.ndarray,
+    def _arc_rows(self, arcs: ArcBatch, starts: np.ndarray, ends: np.ndarray,
                   start_axes: np.ndarray, end_axes: np.ndarray):
-        """Expand ``m`` arcs (``stmts``, world-frame ``starts``/``ends`` and tool axes (m, 3)).
+        """Expand the ``m`` arcs of ``arcs`` (world-frame ``starts``/``ends`` and tool axes
+        (m, 3)).
 
         Returns the points (sum(counts), 3), their tool axes, ``counts`` (m,) and a
-        function ``(j, start_index) -> Arc`` for the records. Warnings as line by line
-        (the first offender of each kind); errors raise :class:`LineError`."""
-        m = len(stmts)
-        lines = np.array([s.line for s in stmts])
-        is_movarc = np.array([isinstance(s, st.Movarc) for s in stmts])
-        vals = [s.values for s in stmts]
-        center = self._to_world_points(np.array([v[:3] for v in vals], dtype=float))
-        raw_axis = np.array([v[3:6] for v in vals], dtype=float)
+        function ``(start_indices (m,)) -> list[Arc]`` for the records. Warnings as line
+        by line (the first offender of each kind); errors raise :class:`LineError`."""
+        m = len(arcs.lines)
+        lines = arcs.lines
+        is_movarc = arcs.movarc
+        vals = arcs.values
+        center = self._to_world_points(vals[:, :3])
+        raw_axis = vals[:, 3:6]
         norm = norms(raw_axis)
         zero = norm < 1e-9
         if zero.any():
@@ -118,25 +200,20 @@ class ArcMoves:
             self._warn_once("arc-axis", "arc axis is not a unit vector; normalised",
                             int(lines[np.argmax(off)]))
         axis = self._to_world_vectors(raw_axis / norm[:, None])
-        given_r = np.array([v[6] if len(v) >= 7 else math.nan for v in vals]) * self.scale
-        turns = np.zeros(m)
-        clockwise = np.zeros(m, dtype=bool)
+        given_r = vals[:, 6] * self.scale
+        turns = arcs.times.copy()
         nx = self.arc_convention == "nx"
         auto = self.arc_convention == "auto"
-        for j, s in enumerate(stmts):
-            if is_movarc[j]:
-                continue
-            words = s.words
-            if words:
+        # NX: clockwise about (i,j,k); "auto": the 11-number (NX) form is
+        clockwise = ~is_movarc & (nx | (auto & (arcs.nvalues == 11)))
+        if arcs.words is not None:
+            for j, words in enumerate(arcs.words):
+                if is_movarc[j] or not words:
+                    continue
                 if "CLOCKWISE" in words or "CLW" in words:
                     clockwise[j] = True
-                    turns[j] = s.times or 0
-                    continue
-                if "COUNTERCLOCKWISE" in words or "CCLW" in words:
-                    turns[j] = s.times or 0
-                    continue
-            clockwise[j] = nx or (auto and len(s.values) == 11)  # NX: clockwise about (i,j,k)
-            turns[j] = s.times or 0
+                elif "COUNTERCLOCKWISE" in words or "CCLW" in words:
+                    clockwise[j] = False
         if clockwise.any():
             axis = np.where(clockwise[:, None], -axis, axis)
         try:
@@ -146,7 +223,7 @@ class ArcMoves:
             raise LineError(str(err), int(lines[err.index])) from None
         sweep = geo.sweep
         if is_movarc.any():
-            angle = np.array([s.angle if isinstance(s, st.Movarc) else 0.0 for s in stmts])
+            angle = arcs.angle
             given = np.radians(angle)
             expected = np.fmod(given, TWO_PI)
             d = geo.partial - expected
@@ -156,11 +233,11 @@ class ArcMoves:
                    & ~((geo.partial == 0.0) & (np.abs(expected) < 1e-6)))
             if bad.any():
                 j = int(np.argmax(bad))
-                self._warn_once("movarc-angle", f"MOVARC ANGLE {stmts[j].angle:g} does not "
+                self._warn_once("movarc-angle", f"MOVARC ANGLE {float(angle[j]):g} does not "
                                 f"match its end point ({math.degrees(geo.partial[j]):.4f} deg)",
                                 int(lines[j]))
             sweep = np.where(is_movarc, given, sweep)
-        plain = np.array([isinstance(s, st.Circle) and s.times is None for s in stmts])
+        plain = ~is_movarc & ~arcs.has_times
         if plain.any():
             self.plain_arcs += int(plain.sum())
             self.large_sweeps += int((plain & (sweep > math.pi + 1e-9)).sum())
@@ -190,12 +267,7 @@ class ArcMoves:
         pts = arc_points_rows(center, axis, geo, ends, counts)
         axes = interpolate_axes_rows(start_axes, end_axes, counts)
 
-        as_lists = (lines.tolist(), center.tolist(), axis.tolist(), geo.r_start.tolist(),
-                    sweep.tolist(), counts.tolist())
-
-        def records(j: int, start_index: int) -> rec.Arc:
-            ln, c, a, r, sw, k = (x[j] for x in as_lists)
-            return rec.Arc(line=ln, center=tuple(c), axis=tuple(a), radius=r, sweep=sw,
-                           start_index=start_index, end_index=start_index + k - 1)
+        def records(start_indices: np.ndarray) -> list[rec.Arc]:
+            return arc_records(lines, center, axis, geo.r_start, sweep, counts, start_indices)
 
         return pts, axes, counts, records

@@ -19,12 +19,24 @@ import re
 import numpy as np
 
 from postproc.parse import statements as st
-from postproc.parse.grammar import FEED_UNITS, NUMBER_RE, StatementError, _plain_statement
-from postproc.parse.modal import INERT
+from postproc.parse.grammar import (
+    FEED_UNITS,
+    NUMBER_RE,
+    StatementCache,
+    StatementError,
+    _plain_statement,
+)
+from postproc.parse.modal import HAZARDOUS, INERT, KNOWN_PASSTHROUGH, TURNING
 
 #: inert major words (``modal.INERT`` without the ones with their own records) that may
 #: sit inside a run of GOTO lines
 INERT_MAJORS = frozenset(INERT - {"END", "FINI", "END-OF-PATH", "OPFEATSTART", "OPFEATEND"})
+#: known pass-through words (``CUTCOM/LEFT``: an event and a warning, no effect on the
+#: motion) that may sit inside a run; the turning and hazardous ones are left out
+PASSTHROUGH_MAJORS = frozenset(KNOWN_PASSTHROUGH - set(TURNING) - set(HAZARDOUS))
+#: every major word :func:`_inert` may take (``COOLNT``: a ``Coolnt`` record)
+RUN_MAJORS = INERT_MAJORS | PASSTHROUGH_MAJORS | {"COOLNT"}
+_EVENT_MAJORS = INERT_MAJORS | PASSTHROUGH_MAJORS
 _GOTO_PREFIX = re.compile(r"^GOTO[ \t]*/", re.M)
 # every character that may remain once the GOTO prefixes are removed
 _NUMERIC_TEXT = str.maketrans("", "", "0123456789.,+-eE \t")
@@ -131,14 +143,18 @@ def _arc(t: str, lineno: int) -> st.Stmt | None:
 
 def _inert(t: str, lineno: int) -> st.Stmt | None:
     """A plain statement of a known inert major word (``PAINT/COLOR,3``: no effect on the
-    program, dropped by the interpreter), else None."""
-    if t.partition("/")[0].rstrip(" \t") not in INERT_MAJORS:
+    program, dropped by the interpreter), of a known pass-through word (``CUTCOM/LEFT``)
+    or a ``COOLNT``: statements that add an event at most, never change the motion;
+    else None."""
+    if t.partition("/")[0].rstrip(" \t") not in RUN_MAJORS:
         return None
     try:
         stmt = _plain_statement(t, lineno)
     except StatementError:
         return None
-    return stmt if isinstance(stmt, st.Generic) and stmt.major in INERT_MAJORS else None
+    if isinstance(stmt, st.Generic):
+        return stmt if stmt.major in _EVENT_MAJORS else None
+    return stmt if isinstance(stmt, st.Coolnt) else None
 
 
 def _remark(t: str, lineno: int) -> st.CommentStmt | None:
@@ -155,9 +171,18 @@ def _remark(t: str, lineno: int) -> st.CommentStmt | None:
     return st.CommentStmt(lineno, text, "REMARK")
 
 
+_CACHE = StatementCache()
+
+
 def statement(line: str, lineno: int) -> st.Stmt | None:
-    """RAPID, FEDRAT/value[,unit] | FEDRAT/unit,value, REMARK and ``$$`` comment lines;
-    else None."""
+    """RAPID, FEDRAT/value[,unit] | FEDRAT/unit,value, REMARK, ``$$`` comment, plain
+    MOVARC/CIRCLE and inert lines; else None (through :class:`StatementCache`: a line seen
+    before costs a dictionary look-up)."""
+    return _CACHE.get(line, lineno, _statement)
+
+
+def _statement(line: str, lineno: int) -> st.Stmt | None:
+    """:func:`statement` without the cache."""
     t = line.rstrip()
     c = t[:1]
     if c == "R":

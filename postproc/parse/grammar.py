@@ -159,7 +159,7 @@ class StatementParser:
         tx = self._tx
         tx.blank_separated = False
         if self.fast:
-            stmt = _plain_statement(text, line)
+            stmt = plain_statement_cached(text, line)
             if stmt is not None:
                 return stmt
         tx.line = line
@@ -252,6 +252,61 @@ def _plain_statement(text: str, line: int) -> st.Stmt | None:
     if isinstance(stmt, st.Generic) and not stmt.raw:
         stmt = st.Generic(stmt.line, stmt.major, text.strip(), stmt.args)
     return stmt
+
+
+class StatementCache:
+    """Records of statement texts seen before, keyed on the exact text: a record depends
+    on its text and on its line only, and the line is only its ``line`` field, so a hit
+    is the stored record with ``line`` replaced (about 0.3 us instead of 5-40 us for
+    splitting and building it again). Bounded: cleared when ``size`` entries are held.
+    Errors are never stored (they are raised afresh). Thread-safe by the GIL (a lost
+    race stores the same record twice)."""
+
+    instances: list[StatementCache] = []
+
+    def __init__(self, size: int = 8192) -> None:
+        self.size = size
+        self.table: dict[str, st.Stmt | None] = {}
+        StatementCache.instances.append(self)
+
+    def get(self, text: str, line: int, build) -> st.Stmt | None:
+        """``build(text, line)``'s record (or None) for ``text`` at ``line``."""
+        table = self.table
+        try:
+            template = table[text]
+        except KeyError:
+            template = build(text, line)
+            if len(table) >= self.size:
+                table.clear()
+            table[text] = template
+            return template
+        return at_line(template, line)
+
+
+def at_line(template: st.Stmt | None, line: int) -> st.Stmt | None:
+    """``template`` with its ``line`` field set to ``line`` (frozen records: a new one,
+    built without re-running ``__init__``; every other field shared, all immutable)."""
+    if template is None or template.line == line:
+        return template
+    out = object.__new__(type(template))
+    d = out.__dict__
+    d.update(template.__dict__)
+    d["line"] = line
+    return out
+
+
+_PLAIN_CACHE = StatementCache()
+
+
+def clear_caches() -> None:
+    """Empty every statement cache (benchmarks time a first read with this)."""
+    for cache in StatementCache.instances:
+        cache.table.clear()
+
+
+def plain_statement_cached(text: str, line: int) -> st.Stmt | None:
+    """:func:`_plain_statement` through :class:`StatementCache`."""
+    return _PLAIN_CACHE.get(text, line, _plain_statement)
 
 
 def _strip_comment(text: str) -> str:

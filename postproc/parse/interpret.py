@@ -8,16 +8,18 @@ pending arc) and accumulates the moves in numpy chunks. Problems are raised as
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from postproc.diagnostics import Diagnostics
 from postproc.parse import records as rec
 from postproc.parse import statements as st
-from postproc.parse.arcmoves import ArcMoves, Fallback  # noqa: F401  (re-exported)
+from postproc.parse.arcmoves import ArcBatch, ArcMoves, Fallback  # noqa: F401  (re-exported)
 from postproc.parse.modal import (  # noqa: F401  (LineError: re-exported)
     AXIS_TOLERANCE,
     INCH,
+    INERT,
     LineError,
     ModalStatements,
 )
@@ -165,12 +167,18 @@ class Interpreter(ArcMoves, ModalStatements):
 
     # --- motion -----------------------------------------------------------------------
     def goto_block(self, values: np.ndarray, counts: np.ndarray, lines: np.ndarray,
-                   inline: list | tuple = ()) -> None:
+                   inline: list | tuple = (), arc_batch: ArcBatch | None = None) -> None:
         """Moves from GOTO values (n, 6) (NaN axes where ``counts`` is 3), from ``lines``.
 
-        ``inline``: (row, statement) pairs of RAPID, FEDRAT and ``$$`` statements that came
-        before GOTO row ``row`` (``row == n``: after the last); applied in order."""
+        ``inline``: (row, statement) pairs of RAPID, FEDRAT, ``$$``, arc and event
+        statements that came before GOTO row ``row`` (``row == n``: after the last);
+        applied in order. ``arc_batch``: more arcs, read from the text as arrays (each
+        before a GOTO row ``< n``)."""
         if self.pending_arc is not None:
+            if arc_batch is not None:
+                if (arc_batch.rows == 0).any():
+                    raise Fallback  # an arc before the pending arc's GOTO: line by line
+                arc_batch = replace(arc_batch, rows=arc_batch.rows - 1)
             k = 0
             while k < len(inline) and inline[k][0] == 0:
                 self.dispatch(inline[k][1])
@@ -193,6 +201,9 @@ class Interpreter(ArcMoves, ModalStatements):
                 trailing = arcs.pop()[1]
                 if (arcs and arcs[-1][0] == n) or (inline and inline[-1][1].line > trailing.line):
                     raise Fallback  # statements after it: line by line
+        if arcs:
+            arc_batch = ArcBatch.concat(ArcBatch.of([r for r, _ in arcs], [x for _, x in arcs]),
+                                        arc_batch)
         has_axis = counts == 6
         if self.multax is False and has_axis.any():
             self._warn_once("multax-off", "GOTO with 6 values under MULTAX/OFF: read as "
@@ -220,8 +231,8 @@ class Interpreter(ArcMoves, ModalStatements):
             self.rapid = False
         first = np.arange(n + 1)  # index of each GOTO row's first move (row n: the end)
         expanded = None
-        if arcs:
-            expanded = self._block_arcs(arcs, pos, axes, lines, kinds, inline)
+        if arc_batch is not None:
+            expanded = self._block_arcs(arc_batch, pos, axes, lines, kinds, inline)
             first = expanded[0]
         fixed_feed = kind == rec.MoveKind.CYCLE and math.isfinite(self.cycle_feed)
         for row, s in inline:
@@ -230,8 +241,15 @@ class Interpreter(ArcMoves, ModalStatements):
                     kinds[row] = rec.MoveKind.RAPID
                 else:
                     self.rapid = True
-            elif isinstance(s, st.Generic):
-                continue  # inert (PAINT/COLOR,3): the fast lane gives no other
+            elif isinstance(s, st.Generic | st.Coolnt):
+                if isinstance(s, st.Coolnt) or s.major not in INERT:
+                    # a pass-through or coolant event before this row's first move
+                    base = self.count
+                    self.count = base + int(first[row])
+                    try:
+                        self.dispatch(s)
+                    finally:
+                        self.count = base
             elif isinstance(s, st.Fedrat):
                 self.fedrat(s)
                 if self.pending_pr is not None and row < n:
@@ -275,23 +293,21 @@ class Interpreter(ArcMoves, ModalStatements):
         out_lines[first[rows] + counts - 1] = lines[rows]
         self._append(out_pos, out_axes, np.repeat(feeds, per_row), out_kinds, out_lines)
         assert len(out_pos) == total
-        for j, r in enumerate(rows):
-            self.arcs.append(records(j, start_index + int(first[r])))
+        self.arcs.extend(records(start_index + first[rows]))
         if trailing is not None:
             self.dispatch(trailing)
 
-    def _block_arcs(self, arcs, pos, axes, lines, kinds, inline):
+    def _block_arcs(self, arcs: ArcBatch, pos, axes, lines, kinds, inline):
         """The arcs of a GOTO run, each ending at its GOTO row: expanded at once.
 
         Returns (first move index of every row (n+1,), arc rows, points, axes, counts,
         records, arc lines); raises :class:`Fallback` for what only the line-by-line path
         handles (a RAPID, cycle or RAPID before an arc, two arcs at one GOTO, odd forms)."""
         n = len(pos)
-        rows = np.array([r for r, _ in arcs])
-        stmts = [x for _, x in arcs]
+        rows = arcs.rows
         rapid_rows = {r for r, x in inline if isinstance(x, st.Rapid)}
         if (self.cycle is not None or (rows[0] == 0 and self.pos is None)
-                or np.any(np.diff(rows) <= 0) or not all(map(self.plain_arc, stmts))
+                or np.any(np.diff(rows) <= 0) or not arcs.plain.all()
                 or (kinds[rows] == rec.MoveKind.RAPID).any()
                 or (rapid_rows and rapid_rows.intersection(rows.tolist()))):
             raise Fallback
@@ -301,13 +317,13 @@ class Interpreter(ArcMoves, ModalStatements):
         if rows[0] == 0:
             starts[0] = self.pos
             start_axes[0] = self.axis
-        pts, pt_axes, counts, records = self._arc_rows(stmts, starts, pos[rows], start_axes,
+        pts, pt_axes, counts, records = self._arc_rows(arcs, starts, pos[rows], start_axes,
                                                        axes[rows])
         per_row = np.ones(n, dtype=np.int64)
         per_row[rows] = counts
         first = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(per_row, out=first[1:])
-        arc_lines = np.array([x.line for x in stmts], dtype=np.int32)
+        arc_lines = arcs.lines.astype(np.int32)
         return first, rows, pts, pt_axes, counts, records, arc_lines
 
     def goto(self, s: st.Goto) -> None:

@@ -26,7 +26,7 @@ CONVENTIONS = ("nx", "rhr")
 BLOCK = 8192  # GOTO lines converted per numpy call (bounds the temporary memory)
 
 # the end of a run: a line that is neither GOTO nor a possible plain fast-lane statement
-_INERT_WORDS = "|".join(sorted(fastlane.INERT_MAJORS, key=len, reverse=True))
+_INERT_WORDS = "|".join(sorted(fastlane.RUN_MAJORS, key=len, reverse=True))
 _RUN_END = re.compile(r"\n(?!GOTO|RAPID|FEDRAT|REMARK|MOVARC|CIRCLE|\$\$|(?:"
                       + _INERT_WORDS + r")\b)")
 _NOT_GOTO = re.compile(r"\n(?!GOTO)([^\n]*)")  # a line after the first that is no GOTO
