@@ -185,7 +185,6 @@ class ArcMoves:
         Returns the points (sum(counts), 3), their tool axes, ``counts`` (m,) and a
         function ``(start_indices (m,)) -> list[Arc]`` for the records. Warnings as line
         by line (the first offender of each kind); errors raise :class:`LineError`."""
-        m = len(arcs.lines)
         lines = arcs.lines
         is_movarc = arcs.movarc
         vals = arcs.values

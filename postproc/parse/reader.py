@@ -312,21 +312,9 @@ class _Reader:
             if t.startswith("GOTO"):
                 nxt = j + 1
                 if "$" in t:
-                    t = t.rstrip()
-                    if t.endswith("$") and not t.endswith("$$"):
-                        # joined literally, as the pre-pass does (:meth:`_logical`)
-                        parts = [t[:-1]]
-                        while nxt < n:
-                            u = lines[nxt].rstrip()
-                            nxt += 1
-                            if u.endswith("$") and not u.endswith("$$"):
-                                parts.append(u[:-1])
-                                continue
-                            parts.append(u)
-                            break
-                        else:
-                            break  # the file ends inside it: the slow path reports it
-                        t = "".join(parts)
+                    t, nxt = self._joined(j)
+                    if t is None:
+                        break  # the file ends inside it: the slow path reports it
                     if "$" in t:
                         t = strip_comment(t)
                         if t is None:
@@ -335,12 +323,37 @@ class _Reader:
                 numbers.append(j + 1)
                 j = nxt
                 continue
+            nxt = j + 1
+            if "$" in t and (t.startswith("CIRCLE") or t.startswith("MOVARC")):
+                t, nxt = self._joined(j)  # Creo continues every CIRCLE
+                if t is None:
+                    break
             stmt = statement(t, j + 1) if t[:1] in "RF$" or t[:1].isalpha() else None
             if stmt is None:
                 break
             inline.append((len(block), stmt))
-            j += 1
+            j = nxt
         return j, "\n".join(block), len(block), inline, np.array(numbers, dtype=np.int64)
+
+    def _joined(self, j: int) -> tuple[str | None, int]:
+        """Line ``j`` with its ``$`` continuation lines joined literally, as the pre-pass
+        does (:meth:`_logical`), and the index after them; (None, j) if the file ends
+        inside it. A line without a continuation comes back stripped on the right."""
+        lines = self.lines
+        t = lines[j].rstrip()
+        nxt = j + 1
+        if not (t.endswith("$") and not t.endswith("$$")):
+            return t, nxt
+        parts = [t[:-1]]
+        while nxt < len(lines):
+            u = lines[nxt].rstrip()
+            nxt += 1
+            if u.endswith("$") and not u.endswith("$$"):
+                parts.append(u[:-1])
+                continue
+            parts.append(u)
+            return "".join(parts), nxt
+        return None, j
 
     def _one(self, k: int) -> int:
         """The statement at physical line ``k`` (a GOTO or a plain fast-lane statement)
