@@ -40,6 +40,7 @@ _EVENT_MAJORS = INERT_MAJORS | PASSTHROUGH_MAJORS
 _GOTO_PREFIX = re.compile(r"^GOTO[ \t]*/", re.M)
 # every character that may remain once the GOTO prefixes are removed
 _NUMERIC_TEXT = str.maketrans("", "", "0123456789.,+-eE \t")
+_NUMERIC_LINES = str.maketrans("", "", "0123456789.,+-eE \t\n")
 _EMPTY_FIELD = re.compile(r"(?:^|,)[ \t]*(?:,|$)", re.M)
 _RAPID = re.compile(r"RAPID[ \t]*(?:/[ \t]*)?")
 
@@ -69,17 +70,29 @@ def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`goto_block` of ``n`` lines already joined with newlines."""
     body = None
     if joined.startswith("GOTO/"):
-        body = joined[5:].replace("\nGOTO/", ",")
-        if body.translate(_NUMERIC_TEXT):
+        body = joined[5:].replace("\nGOTO/", "\n")
+        if body.translate(_NUMERIC_LINES):
             body = None  # another spelling of the prefix (or bad text): slow path below
     if body is None:
         body, found = _GOTO_PREFIX.subn("", joined)
         if found != n:
             return None
-        body = body.replace("\n", ",")
-        if body.translate(_NUMERIC_TEXT):
+        if body.translate(_NUMERIC_LINES):
             return None
-    raw = np.frombuffer(joined.encode("ascii"), dtype=np.uint8)
+    return _number_rows(body, n, _GOTO_COUNTS)
+
+
+_GOTO_COUNTS = (3, 6)
+_CIRCLE_COUNTS = (6, 7, 11)
+
+
+def _number_rows(body: str, n: int, allowed: tuple[int, ...]
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``n`` lines of comma-separated numbers only (``body``: prefixes removed, lines
+    joined with newlines, already checked to hold only number characters) as values
+    (n, max(allowed)) float64 (NaN-padded) and counts (n,) int8; None if a line has a
+    count not in ``allowed``, an empty field or a number numpy reads differently."""
+    raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
     bounds = np.empty(n + 1, dtype=np.int64)
     newlines = np.flatnonzero(raw == 10)
     if newlines.size != n - 1:
@@ -88,8 +101,12 @@ def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     bounds[1:-1] = newlines
     bounds[-1] = raw.size
     counts = np.diff(np.searchsorted(np.flatnonzero(raw == 44), bounds)) + 1
-    if not np.all((counts == 3) | (counts == 6)):
+    ok = counts == allowed[0]
+    for c in allowed[1:]:
+        ok |= counts == c
+    if not ok.all():
         return None
+    body = body.replace("\n", ",")
     try:
         flat = np.fromstring(body, dtype=np.float64, sep=",")
     except ValueError:
@@ -99,7 +116,7 @@ def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if (flat == -1.0).any() and _EMPTY_FIELD.search(body):
         return None  # numpy reads an empty field as -1
-    values = np.full((n, 6), np.nan)
+    values = np.full((n, max(allowed)), np.nan)
     if np.all(counts == counts[0]):
         width = int(counts[0])
         values[:, :width] = flat.reshape(n, width)
@@ -109,6 +126,68 @@ def goto_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
         cols = np.arange(total) - np.repeat(starts, counts)
         values[rows, cols] = flat
     return values, counts.astype(np.int8)
+
+
+def arc_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``n`` plain MOVARC lines (``MOVARC/cx,cy,cz,i,j,k,r,ANGLE,deg``) or ``n`` plain
+    CIRCLE lines (``CIRCLE/`` and 6, 7 or 11 numbers, no minor words), joined with
+    newlines, all of one word: (values (n, 7) float64 in file units, NaN radius where
+    none is given; counts (n,) of numbers given (MOVARC: 7); angles (n,) degrees (0 for
+    CIRCLE)), exactly the numbers of the grammar's records; None for anything else (then
+    each line goes its own way)."""
+    head = joined[:7]
+    if head not in ("MOVARC/", "CIRCLE/"):
+        return None
+    body = joined[7:].replace("\n" + head, "\n")
+    if len(body) != len(joined) - 7 * n:
+        return None  # a line of another spelling
+    if head == "CIRCLE/":
+        if body.translate(_NUMERIC_LINES):
+            return None
+        got = _number_rows(body, n, _CIRCLE_COUNTS)
+        if got is None:
+            return None
+        values, counts = got
+        return values[:, :7], counts.astype(np.int64), np.zeros(n)
+    # MOVARC: the word ANGLE as the 8th field of every line, blanks allowed around it
+    if (body.count("ANGLE") != n
+            or body.count(",ANGLE") + body.count(" ANGLE") + body.count("\tANGLE") != n
+            or body.count("ANGLE,") + body.count("ANGLE ") + body.count("ANGLE\t") != n):
+        return None
+    if body.replace("ANGLE", "").translate(_NUMERIC_LINES):
+        return None
+    # "inf" cannot come from the text (letters other than e/E are refused above), so an
+    # infinity in column 7 and nowhere else puts every ANGLE in its place
+    got = _number_rows_inf(body.replace("ANGLE", "inf"), n)
+    if got is None:
+        return None
+    return got[:, [0, 1, 2, 3, 4, 5, 6]], np.full(n, 7, dtype=np.int64), got[:, 8].copy()
+
+
+def _number_rows_inf(body: str, n: int) -> np.ndarray | None:
+    """(n, 9) values of MOVARC bodies whose ANGLE became ``inf``; None unless column 7 is
+    +inf on every line and every other value is finite."""
+    raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
+    if int(np.count_nonzero(raw == 44)) != 8 * n:
+        return None
+    newlines = np.flatnonzero(raw == 10)
+    bounds = np.concatenate(([0], newlines, [raw.size]))
+    per_line = np.diff(np.searchsorted(np.flatnonzero(raw == 44), bounds))
+    if newlines.size != n - 1 or not (per_line == 8).all():
+        return None
+    flat_text = body.replace("\n", ",")
+    try:
+        flat = np.fromstring(flat_text, dtype=np.float64, sep=",")
+    except ValueError:
+        return None
+    if flat.size != 9 * n:
+        return None
+    v = flat.reshape(n, 9)
+    if not (v[:, 7] == np.inf).all() or not np.isfinite(v[:, [0, 1, 2, 3, 4, 5, 6, 8]]).all():
+        return None
+    if (flat == -1.0).any() and _EMPTY_FIELD.search(flat_text):
+        return None
+    return v
 
 
 def _number(text: str) -> float | None:

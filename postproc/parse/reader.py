@@ -18,7 +18,7 @@ from postproc.parse import fastlane
 from postproc.parse import statements as st
 from postproc.parse.dialect import detect_cam_system, detect_units
 from postproc.parse.grammar import StatementError, shared_parser
-from postproc.parse.interpret import Fallback, Interpreter, LineError
+from postproc.parse.interpret import ArcBatch, Fallback, Interpreter, LineError
 from postproc.parse.records import Toolpath
 
 POLICIES = ("default", "lenient", "strict")
@@ -199,7 +199,7 @@ class _Reader:
             s = lines[i]
             if s.startswith("GOTO"):
                 # a run of plain GOTO lines, with the plain RAPID/FEDRAT/$$ lines among them
-                j, text, count, inline, numbers = self._run(i) or self._gather(i)
+                j, text, count, inline, numbers, arcs = self._run(i) or self._gather(i)
                 if j == i:  # the GOTO line itself is not plain
                     i = self._slow(i)
                     continue
@@ -218,7 +218,7 @@ class _Reader:
                         numbers += np.searchsorted(at, rows, side="right")
                 snap = interp.snapshot()
                 try:
-                    interp.goto_block(got[0], got[1], numbers, inline)
+                    interp.goto_block(got[0], got[1], numbers, inline, arcs)
                 except Fallback:
                     interp.restore(snap)
                     k = i
@@ -267,6 +267,10 @@ class _Reader:
             if k < 0:
                 break
             k = chunk.find("$", k, end)
+        if "\nMOVARC/" in chunk[:end] or "\nCIRCLE/" in chunk[:end]:
+            got = self._run_arcs(i, chunk[:end])
+            if got is not None:
+                return got
         total = chunk.count("\n", 0, end) + 1
         inline: list[tuple[int, object]] = []
         pieces: list[str] = []
@@ -292,7 +296,67 @@ class _Reader:
             if pos < end:
                 pieces.append(chunk[pos:end])
             count += total - lineno
-        return i + total, "\n".join(pieces), count, inline, None
+        return i + total, "\n".join(pieces), count, inline, None, None
+
+    def _run_arcs(self, i: int, body: str):
+        """:meth:`_run` of a run with MOVARC/CIRCLE lines (``body``: its lines joined):
+        the lines are told apart by their first bytes in numpy, the GOTO lines and the
+        plain arc lines are each converted in bulk (:func:`fastlane.arc_text`), only the
+        other lines one by one. Also returns the GOTOs' line numbers and the
+        :class:`ArcBatch`; None when a bulk conversion declines (then :meth:`_run`)."""
+        data = body.encode("utf-8")  # one byte per character on every line but comments
+        size = len(data)
+        raw = np.frombuffer(data + b"\0\0\0\0", dtype=np.uint8)
+        nl = np.flatnonzero(raw[:size] == 10)
+        starts = np.concatenate(([0], nl + 1))
+        ends = np.concatenate((nl, [size]))
+        c0, c1, c2, c3 = (raw[starts + k] for k in range(4))
+        is_goto = c0 == 71  # G: every line of a run starts with one of its words
+        is_movarc = (c0 == 77) & (c1 == 79) & (c2 == 86) & (c3 == 65)  # MOVA
+        is_circle = (c0 == 67) & (c1 == 73) & (c2 == 82)  # CIR
+        other = ~(is_goto | is_movarc | is_circle)
+        gotos_before = np.cumsum(is_goto) - is_goto
+        cut = len(starts)
+        inline: list[tuple[int, object]] = []
+        where: list[int] = []  # the line of each inline statement
+        statement = fastlane.statement
+        lines = self.lines
+        for k in np.flatnonzero(other).tolist():
+            stmt = statement(lines[i + k], i + k + 1)
+            if stmt is None:  # not a plain statement: the run ends before it
+                cut = k
+                break
+            inline.append((int(gotos_before[k]), stmt))
+            where.append(k)
+        last_goto = int(np.flatnonzero(is_goto[:cut])[-1])
+        if (is_movarc[last_goto:cut] | is_circle[last_goto:cut]).any():
+            # an arc after the last GOTO ends in the next run: this one stops at that GOTO
+            cut = last_goto + 1
+            inline = [x for x, k in zip(inline, where, strict=True) if k < cut]
+        count = int(np.count_nonzero(is_goto[:cut]))
+        lengths = (ends - starts + 1)[:cut]
+        batch = None
+        for flag in (is_movarc[:cut], is_circle[:cut]):
+            rows = np.flatnonzero(flag)
+            if not rows.size:
+                continue
+            sel = np.repeat(flag, lengths)[:size]
+            text = raw[:sel.size][sel].tobytes()
+            got = fastlane.arc_text(text.decode("ascii").rstrip("\n"), rows.size) \
+                if text.isascii() else None
+            if got is None:
+                return None
+            values, nvalues, angle = got
+            m = rows.size
+            movarc = bool(is_movarc[rows[0]])
+            part = ArcBatch(gotos_before[rows].astype(np.int64), i + 1 + rows, values, nvalues,
+                            np.full(m, movarc), angle, np.zeros(m), np.zeros(m, dtype=bool),
+                            angle > 0 if movarc else np.ones(m, dtype=bool))
+            batch = ArcBatch.concat(batch, part)
+        keep = np.repeat(is_goto[:cut], (ends - starts + 1)[:cut])[:size]
+        text = raw[:keep.size][keep].tobytes().decode("utf-8").rstrip("\n")
+        numbers = i + 1 + np.flatnonzero(is_goto[:cut])
+        return i + cut, text, count, inline, numbers.astype(np.int64), batch
 
     def _gather(self, i: int):
         """Like :meth:`_run`, line by line (GOTO lines with ``$$`` comments, and GOTOs
@@ -333,7 +397,8 @@ class _Reader:
                 break
             inline.append((len(block), stmt))
             j = nxt
-        return j, "\n".join(block), len(block), inline, np.array(numbers, dtype=np.int64)
+        return (j, "\n".join(block), len(block), inline, np.array(numbers, dtype=np.int64),
+                None)
 
     def _joined(self, j: int) -> tuple[str | None, int]:
         """Line ``j`` with its ``$`` continuation lines joined literally, as the pre-pass
