@@ -118,10 +118,11 @@ def arc_points_rows(center: np.ndarray, axis: np.ndarray, geo: ArcGeometry, end:
     s = s0 + (per_point(geo.s_end) - s0) * t
     rc = rad * np.cos(phi)
     rs = rad * np.sin(phi)
-    pts = np.empty((total, 3))
-    for c in range(3):
-        pts[:, c] = (per_point(center[:, c]) + s * per_point(axis[:, c])
-                     + rc * per_point(geo.e1[:, c]) + rs * per_point(geo.e2[:, c]))
+    # (total, 3) at once: per element the same operations in the same order as one
+    # column at a time, so the same bits
+    pts = (np.repeat(center, counts, axis=0) + s[:, None] * np.repeat(axis, counts, axis=0)
+           + rc[:, None] * np.repeat(geo.e1, counts, axis=0)
+           + rs[:, None] * np.repeat(geo.e2, counts, axis=0))
     pts[last] = end
     return pts
 

@@ -41,7 +41,13 @@ _GOTO_PREFIX = re.compile(r"^GOTO[ \t]*/", re.M)
 # every character that may remain once the GOTO prefixes are removed
 _NUMERIC_TEXT = str.maketrans("", "", "0123456789.,+-eE \t")
 _NUMERIC_LINES = str.maketrans("", "", "0123456789.,+-eE \t\n")
-_EMPTY_FIELD = re.compile(r"(?:^|,)[ \t]*(?:,|$)", re.M)
+
+
+def _empty_field(body: str) -> bool:
+    """True if the comma-separated ``body`` (one line) has a field of blanks only (C-level
+    string operations; a regex over a long run costs more than its numbers)."""
+    packed = body.replace(" ", "").replace("\t", "")
+    return not packed or ",," in packed or packed[0] == "," or packed[-1] == ","
 _RAPID = re.compile(r"RAPID[ \t]*(?:/[ \t]*)?")
 
 
@@ -114,7 +120,7 @@ def _number_rows(body: str, n: int, allowed: tuple[int, ...]
     total = int(counts.sum())
     if flat.size != total or not np.isfinite(flat).all():
         return None
-    if (flat == -1.0).any() and _EMPTY_FIELD.search(body):
+    if (flat == -1.0).any() and _empty_field(body):
         return None  # numpy reads an empty field as -1
     values = np.full((n, max(allowed)), np.nan)
     if np.all(counts == counts[0]):
@@ -185,7 +191,7 @@ def _number_rows_inf(body: str, n: int) -> np.ndarray | None:
     v = flat.reshape(n, 9)
     if not (v[:, 7] == np.inf).all() or not np.isfinite(v[:, [0, 1, 2, 3, 4, 5, 6, 8]]).all():
         return None
-    if (flat == -1.0).any() and _EMPTY_FIELD.search(flat_text):
+    if (flat == -1.0).any() and _empty_field(flat_text):
         return None
     return v
 

@@ -399,6 +399,8 @@ class Interpreter(ArcMoves, ModalStatements):
             raise LineError("the file ends before the GOTO that ends this arc",
                             self.pending_arc.line)
         for pos, axes, feeds, _kinds, lines in self.chunks:
+            if np.isfinite(pos).all() and np.isfinite(axes).all() and not np.isinf(feeds).any():
+                continue  # the usual case, without the row-wise reductions
             bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(axes).all(axis=1)
                     & ~np.isinf(feeds))
             if bad.any():

@@ -8,6 +8,7 @@ at ``file:line:col`` of the offending token.
 
 from __future__ import annotations
 
+import gc
 import re
 from pathlib import Path
 
@@ -87,7 +88,15 @@ def parse_text(text: str, source: str, *, diag: Diagnostics, policy: str = "defa
     if not fast_lane:
         reader.parser = shared_parser(fast=False)
     del text  # the reader keeps the lines only (peak memory)
-    toolpath = reader.run()
+    # the reader builds many small objects and no reference cycles: the cyclic garbage
+    # collector's passes over them would be 10-15 % of the time for nothing
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        toolpath = reader.run()
+    finally:
+        if collecting:
+            gc.enable()
     if require_motion and not len(toolpath):
         hint = (" (--lenient skipped the statements that do not parse or cannot be honoured;"
                 " an APT source program must go through an APT processor first)"
