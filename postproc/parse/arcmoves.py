@@ -167,7 +167,8 @@ class ArcMoves:
                             s.line)
             self.rapid = False
         pts, axes, counts, records = self._arc_rows(
-            ArcBatch.of([0], [s]), self.pos[None, :], end, self.axis[None, :], end_axis)
+            ArcBatch.of([0], [s]), self.pos[None, :], end, self.axis[None, :], end_axis,
+            np.array([goto_line]))
         k = len(pts)
         lines = np.full(k, s.line, dtype=np.int32)
         lines[-1] = goto_line
@@ -178,9 +179,10 @@ class ArcMoves:
 
     # --- many arcs ----------------------------------------------------------------------
     def _arc_rows(self, arcs: ArcBatch, starts: np.ndarray, ends: np.ndarray,
-                  start_axes: np.ndarray, end_axes: np.ndarray):
+                  start_axes: np.ndarray, end_axes: np.ndarray, end_lines: np.ndarray):
         """Expand the ``m`` arcs of ``arcs`` (world-frame ``starts``/``ends`` and tool axes
-        (m, 3)).
+        (m, 3); ``end_lines`` (m,): the line of each one's GOTO, where a line-by-line read
+        warns about it).
 
         Returns the points (sum(counts), 3), their tool axes, ``counts`` (m,) and a
         function ``(start_indices (m,)) -> list[Arc]`` for the records. Warnings as line
@@ -196,8 +198,9 @@ class ArcMoves:
             raise LineError("the arc axis is a zero vector", int(lines[np.argmax(zero)]), 3)
         off = np.abs(norm - 1.0) > 1e-4
         if off.any():
+            j = int(np.argmax(off))
             self._warn_once("arc-axis", "arc axis is not a unit vector; normalised",
-                            int(lines[np.argmax(off)]))
+                            int(lines[j]), order=int(end_lines[j]))
         axis = self._to_world_vectors(raw_axis / norm[:, None])
         given_r = vals[:, 6] * self.scale
         turns = arcs.times.copy()
@@ -234,7 +237,7 @@ class ArcMoves:
                 j = int(np.argmax(bad))
                 self._warn_once("movarc-angle", f"MOVARC ANGLE {float(angle[j]):g} does not "
                                 f"match its end point ({math.degrees(geo.partial[j]):.4f} deg)",
-                                int(lines[j]))
+                                int(lines[j]), order=int(end_lines[j]))
             sweep = np.where(is_movarc, given, sweep)
         plain = ~is_movarc & ~arcs.has_times
         if plain.any():
@@ -246,13 +249,14 @@ class ArcMoves:
             j = int(np.argmax(bad))
             self._warn_once("arc-radius", f"arc radius {given_r[j]:.6g} mm differs from the "
                             f"distance of its start point to the centre ({geo.r_start[j]:.6g} "
-                            "mm)", int(lines[j]))
+                            "mm)", int(lines[j]), order=int(end_lines[j]))
         bad = np.abs(geo.r_end - geo.r_start) > tol_r
         if bad.any():
             j = int(np.argmax(bad))
             self._warn_once("arc-end", "arc end point is not at the start point's distance "
                             f"from the centre ({geo.r_end[j]:.6g} vs {geo.r_start[j]:.6g} mm); "
-                            "the radius is blended along the arc", int(lines[j]))
+                            "the radius is blended along the arc", int(lines[j]),
+                            order=int(end_lines[j]))
         geo = type(geo)(sweep, geo.r_start, geo.r_end, geo.s_start, geo.s_end, geo.e1, geo.e2,
                         geo.partial)
         counts = segment_counts(np.maximum(geo.r_start, geo.r_end), sweep, self.chord_tolerance)

@@ -159,7 +159,7 @@ class StatementParser:
         tx = self._tx
         tx.blank_separated = False
         if self.fast:
-            stmt = plain_statement_cached(text, line)
+            stmt = _FAST_CACHE.get(text, line, self._fast_statement)
             if stmt is not None:
                 return stmt
         tx.line = line
@@ -172,6 +172,22 @@ class StatementParser:
         if isinstance(stmt, st.Generic) and not stmt.raw:
             stmt = st.Generic(stmt.line, stmt.major, _strip_comment(text), stmt.args)
         return stmt
+
+    def _fast_statement(self, text: str, line: int) -> st.Stmt | None:
+        """A plain word statement (:func:`_plain_statement`) or a plain text statement
+        ``TEXT_MAJOR/text`` (the transformer's own ``text_stmt`` on the tokens lark would
+        make), built without lark; None for anything else."""
+        stmt = _plain_statement(text, line)
+        if stmt is not None:
+            return stmt
+        m = _PLAIN_TEXT.fullmatch(text)
+        if m is None or not text.isascii() or _NOT_TEXT.search(text):
+            return None
+        self._tx.line = line
+        children = [Token("TEXT_MAJOR", m.group(1)), Token("SLASH", "/")]
+        if m.group(2):
+            children.append(Token("TEXT", m.group(2)))
+        return self._tx.text_stmt(children)
 
     @property
     def blank_separated(self) -> bool:
@@ -296,6 +312,12 @@ def at_line(template: st.Stmt | None, line: int) -> st.Stmt | None:
 
 
 _PLAIN_CACHE = StatementCache()
+_FAST_CACHE = StatementCache()
+#: ``TEXT_MAJOR / text`` as the grammar reads it (TEXT may not start with a blank, ``/`` or
+#: ``$``); with no ``$`` anywhere (no comment) and no other white space (see _NOT_TEXT)
+_PLAIN_TEXT = re.compile(r"[ \t]*(TOOL[ \t]+PATH|PARTNO|PPRINT|INSERT|TPRINT|OPFEATSTART"
+                         r"|OPFEATEND|REMARK|STOP|OPSTOP)[ \t]*/[ \t]*([^\s/$][^$]*)?", re.I)
+_NOT_TEXT = re.compile(r"[$\f\v\r\n]")
 
 
 def clear_caches() -> None:

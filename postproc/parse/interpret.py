@@ -78,9 +78,12 @@ class Interpreter(ArcMoves, ModalStatements):
         self.fast_cut: tuple[float, float, float, int] | None = None  # m/min, d, rpm, line
 
     # --- helpers ----------------------------------------------------------------------
-    def _warn_once(self, key: str, message: str, line: int) -> None:
+    def _warn_once(self, key: str, message: str, line: int, order: int | None = None) -> None:
+        """Warn once per ``key`` at ``line``. Inside a batch the warning is held back and
+        sorted by ``order`` (default ``line``): the line whose statement a line-by-line
+        read would be at when it warns (an arc warns at the GOTO that ends it)."""
         if self._buffer is not None:
-            self._buffer.append((line, key, message))
+            self._buffer.append((line if order is None else order, line, key, message))
             return
         self.diag.warn_once(key, message, self.where(line) if self.where else None)
 
@@ -102,7 +105,7 @@ class Interpreter(ArcMoves, ModalStatements):
     def commit(self) -> None:
         """Emit the held-back warnings in line order (the order of a line-by-line read)."""
         buffer, self._buffer = self._buffer, None
-        for line, key, message in sorted(buffer or (), key=lambda w: w[0]):
+        for _, line, key, message in sorted(buffer or (), key=lambda w: w[0]):
             self._warn_once(key, message, line)
 
     def _event(self, event_type, line: int, **kw) -> None:
@@ -318,7 +321,7 @@ class Interpreter(ArcMoves, ModalStatements):
             starts[0] = self.pos
             start_axes[0] = self.axis
         pts, pt_axes, counts, records = self._arc_rows(arcs, starts, pos[rows], start_axes,
-                                                       axes[rows])
+                                                       axes[rows], lines[rows])
         per_row = np.ones(n, dtype=np.int64)
         per_row[rows] = counts
         first = np.zeros(n + 1, dtype=np.int64)

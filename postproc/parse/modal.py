@@ -238,14 +238,22 @@ class ModalStatements:
         if (abs(np.linalg.norm(x) - 1) > 1e-5 or abs(np.linalg.norm(y) - 1) > 1e-5
                 or abs(x @ y) > 1e-5):
             raise LineError("MSYS X and Y axes are not orthonormal", s.line, 3)
-        r = np.column_stack([x, y, np.cross(x, y)])
+        x0, x1, x2 = s.values[3:6]
+        y0, y1, y2 = s.values[6:9]
+        r = np.empty((3, 3))
+        r[:, 0] = x
+        r[:, 1] = y
+        # np.cross's products and differences, on the same floats: the same bits (a
+        # tenth of the time for one vector)
+        r[:, 2] = (x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0)
         if self.msys_first is None:
             self.msys_first = (r, o) if self.msys_mode == "first" else (np.eye(3), np.zeros(3))
         r1, o1 = self.msys_first
         rel_r = r1.T @ r
         rel_o = r1.T @ (o - o1)
-        identity = bool(np.allclose(rel_r, np.eye(3), rtol=0, atol=1e-12)
-                        and np.allclose(rel_o, 0.0, rtol=0, atol=1e-12))
+        # np.allclose(a, b, rtol=0, atol=1e-12) for finite b, without its overhead
+        identity = bool((np.abs(rel_r - _EYE3) <= 1e-12).all()
+                        and (np.abs(rel_o) <= 1e-12).all())
         self.msys_r = None if identity else rel_r
         self.msys_o = np.zeros(3) if identity else rel_o * self.scale
         self.axis = rel_r[:, 2].copy()
@@ -389,6 +397,9 @@ def _numbers_of(text: str) -> list[float] | None:
     if not parts or not all(NUMBER_RE.fullmatch(p) for p in parts):
         return None
     return [float(p) for p in parts]
+
+
+_EYE3 = np.eye(3)
 
 
 def _rows(m: np.ndarray) -> tuple[tuple[float, ...], ...]:
