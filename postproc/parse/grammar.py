@@ -24,6 +24,7 @@ from postproc.parse.builders import (  # noqa: F401  (re-exported)
     Arg,
     StatementError,
     _plain,
+    new_arg,
 )
 from postproc.resources import grammar_path
 
@@ -214,6 +215,8 @@ _TEXT_MAJORS = {"PARTNO", "PPRINT", "INSERT", "TPRINT", "OPFEATSTART", "OPFEATEN
                 "TOOL", "STOP", "OPSTOP"}
 _PLAIN_MAJOR = re.compile(r"[ \t]*([A-Za-z][A-Za-z0-9_\-]*)[ \t]*(?:/|$)")
 _ATOM = re.compile(r"[^,\s/()'$]+")
+#: an atom, group 1 set when it is a number (``_ATOM`` and ``NUMBER_RE`` in one match)
+_FIELD = re.compile(r"(" + NUMBER_RE.pattern + r")|[^,\s/()'$]+")
 #: characters that make a statement more than plain (left to lark)
 _NOT_PLAIN = re.compile(r"[$'()\f\v\r\n]")
 
@@ -245,26 +248,26 @@ def _plain_statement(text: str, line: int) -> st.Stmt | None:
             body = field.strip(" \t")
             if not body:
                 # an empty field: the column after its comma (the first: after the slash)
-                args.append(Arg("empty", None, pos + 1 if k else slash + 1))
+                args.append(new_arg("empty", None, pos + 1 if k else slash + 1, ""))
             else:
-                if _ATOM.fullmatch(body) is None:
+                atom = _FIELD.fullmatch(body)
+                if atom is None:
                     return None  # blank-separated items, or characters lark must judge
                 col = pos + (len(field) - len(field.lstrip(" \t"))) + 1
-                if NUMBER_RE.fullmatch(body):
+                if atom.group(1) is not None:
                     v = float(body)
                     if not math.isfinite(v):
                         raise StatementError(f"number {body!r} is out of range", col)
-                    args.append(Arg("num", v, col, body))
+                    args.append(new_arg("num", v, col, body))
                 else:
-                    args.append(Arg("word", body.upper(), col, body))
+                    args.append(new_arg("word", body.upper(), col, body))
             pos += len(field) + 1
         if len(args) == 1 and args[0].kind == "empty":
             args = []  # RAPID/ or NURBS/
     builder = _BUILDERS.get(major)
     if builder is None:
-        stmt = st.Generic(line, major, "", tuple(_plain(args)))
-    else:
-        stmt = builder(line, major, major_col, args)
+        return st.Generic(line, major, text.strip(), tuple(_plain(args)))
+    stmt = builder(line, major, major_col, args)
     if isinstance(stmt, st.Generic) and not stmt.raw:
         stmt = st.Generic(stmt.line, stmt.major, text.strip(), stmt.args)
     return stmt
