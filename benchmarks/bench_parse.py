@@ -96,7 +96,7 @@ def corpus_table(shared: Path, runs: int) -> None:
     from postproc.parse.grammar import clear_caches, shared_parser
 
     t0 = time.perf_counter()
-    shared_parser()
+    assert shared_parser().lark is not None  # built on first use otherwise
     print(f"grammar parser built once: {time.perf_counter() - t0:.3f} s")
     files = [p for folder in ("cl", "cl-2") if (shared / "corpus" / folder).is_dir()
              for p in sorted((shared / "corpus" / folder).iterdir())

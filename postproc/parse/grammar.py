@@ -150,8 +150,16 @@ class StatementParser:
 
     def __init__(self, fast: bool = True) -> None:
         self._tx = _ToStatements()
-        self._lark = _lark(self._tx)
+        self._lark_parser: Lark | None = None
         self.fast = fast
+
+    @property
+    def lark(self) -> Lark:
+        """lark's LALR parser of the grammar, built on first use (~30 ms: most files
+        never need it, their statements all being plain)."""
+        if self._lark_parser is None:
+            self._lark_parser = _lark(self._tx)
+        return self._lark_parser
 
     def parse(self, text: str, line: int) -> st.Stmt | None:
         """Return the record of ``text``; raises :class:`StatementError` with a column.
@@ -165,7 +173,7 @@ class StatementParser:
                 return stmt
         tx.line = line
         try:
-            stmt = self._lark.parse(text)
+            stmt = self.lark.parse(text)
         except StatementError:
             raise
         except UnexpectedInput as err:
@@ -199,9 +207,10 @@ _LOCAL = threading.local()
 
 
 def shared_parser(fast: bool = True) -> StatementParser:
-    """This thread's parser (building lark's LALR tables costs ~20 ms: once per thread,
-    not once per file; the transformer holds per-parse state, so not across threads).
-    ``fast=False``: the lark-only parser."""
+    """This thread's parser (building lark's LALR tables costs ~20-30 ms: once per
+    thread, not once per file, and only when a statement needs lark; the transformer
+    holds per-parse state, so not across threads). ``fast=False``: the lark-only
+    parser."""
     name = "fast" if fast else "lark"
     parser = getattr(_LOCAL, name, None)
     if parser is None:
