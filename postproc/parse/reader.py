@@ -311,15 +311,14 @@ class _Reader:
     def _run_arcs(self, i: int, body: str):
         """:meth:`_run` of a run with MOVARC/CIRCLE lines (``body``: its lines joined):
         the lines are told apart by their first bytes in numpy, the GOTO lines and the
-        plain arc lines are each converted in bulk (:func:`fastlane.arc_text`), only the
-        other lines one by one. Also returns the GOTOs' line numbers and the
+        plain arc lines are each joined and converted in bulk (:func:`fastlane.arc_text`),
+        only the other lines one by one. Also returns the GOTOs' line numbers and the
         :class:`ArcBatch`; None when a bulk conversion declines (then :meth:`_run`)."""
         data = body.encode("utf-8")  # one byte per character on every line but comments
         size = len(data)
         raw = np.frombuffer(data + b"\0\0\0\0", dtype=np.uint8)
         nl = np.flatnonzero(raw[:size] == 10)
         starts = np.concatenate(([0], nl + 1))
-        ends = np.concatenate((nl, [size]))
         c0, c1, c2, c3 = (raw[starts + k] for k in range(4))
         is_goto = c0 == 71  # G: every line of a run starts with one of its words
         is_movarc = (c0 == 77) & (c1 == 79) & (c2 == 86) & (c3 == 65)  # MOVA
@@ -344,16 +343,13 @@ class _Reader:
             cut = last_goto + 1
             inline = [x for x, k in zip(inline, where, strict=True) if k < cut]
         count = int(np.count_nonzero(is_goto[:cut]))
-        lengths = (ends - starts + 1)[:cut]
         batch = None
         for flag in (is_movarc[:cut], is_circle[:cut]):
             rows = np.flatnonzero(flag)
             if not rows.size:
                 continue
-            sel = np.repeat(flag, lengths)[:size]
-            text = raw[:sel.size][sel].tobytes()
-            got = fastlane.arc_text(text.decode("ascii").rstrip("\n"), rows.size) \
-                if text.isascii() else None
+            text = "\n".join([lines[i + k] for k in rows.tolist()])
+            got = fastlane.arc_text(text, rows.size) if text.isascii() else None
             if got is None:
                 return None
             values, nvalues, angle = got
@@ -363,10 +359,9 @@ class _Reader:
                             np.full(m, movarc), angle, np.zeros(m), np.zeros(m, dtype=bool),
                             angle > 0 if movarc else np.ones(m, dtype=bool))
             batch = ArcBatch.concat(batch, part)
-        keep = np.repeat(is_goto[:cut], (ends - starts + 1)[:cut])[:size]
-        text = raw[:keep.size][keep].tobytes().decode("utf-8").rstrip("\n")
-        numbers = i + 1 + np.flatnonzero(is_goto[:cut])
-        return i + cut, text, count, inline, numbers.astype(np.int64), batch
+        goto_rows = np.flatnonzero(is_goto[:cut])
+        text = "\n".join([lines[i + k] for k in goto_rows.tolist()])
+        return i + cut, text, count, inline, (i + 1 + goto_rows).astype(np.int64), batch
 
     def _gather(self, i: int):
         """Like :meth:`_run`, line by line (GOTO lines with ``$$`` comments, and GOTOs
