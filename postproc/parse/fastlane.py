@@ -20,16 +20,35 @@ import sys
 import numpy as np
 
 from postproc.parse import statements as st
-from postproc.parse.grammar import FEED_UNITS, NUMBER_RE, StatementError, _plain_statement
-from postproc.parse.modal import INERT
+from postproc.parse.grammar import (
+    FEED_UNITS,
+    NUMBER_RE,
+    StatementCache,
+    StatementError,
+    _plain_statement,
+)
+from postproc.parse.modal import HAZARDOUS, INERT, KNOWN_PASSTHROUGH, TURNING
 
 #: inert major words (``modal.INERT`` without the ones with their own records) that may
 #: sit inside a run of GOTO lines
 INERT_MAJORS = frozenset(INERT - {"END", "FINI", "END-OF-PATH", "OPFEATSTART", "OPFEATEND"})
+#: known pass-through words (``CUTCOM/LEFT``: an event and a warning, no effect on the
+#: motion) that may sit inside a run; the turning and hazardous ones are left out
+PASSTHROUGH_MAJORS = frozenset(KNOWN_PASSTHROUGH - set(TURNING) - set(HAZARDOUS))
+#: every major word :func:`_inert` may take (``COOLNT``: a ``Coolnt`` record)
+RUN_MAJORS = INERT_MAJORS | PASSTHROUGH_MAJORS | {"COOLNT"}
+_EVENT_MAJORS = INERT_MAJORS | PASSTHROUGH_MAJORS
 _GOTO_PREFIX = re.compile(r"^GOTO[ \t]*/", re.M)
 # every character that may remain once the GOTO prefixes are removed
 _NUMERIC_TEXT = str.maketrans("", "", "0123456789.,+-eE \t")
-_EMPTY_FIELD = re.compile(r"(?:^|,)[ \t]*(?:,|$)", re.M)
+_NUMERIC_LINES = str.maketrans("", "", "0123456789.,+-eE \t\n")
+
+
+def _empty_field(body: str) -> bool:
+    """True if the comma-separated ``body`` (one line) has a field of blanks only (C-level
+    string operations; a regex over a long run costs more than its numbers)."""
+    packed = body.replace(" ", "").replace("\t", "")
+    return not packed or ",," in packed or packed[0] == "," or packed[-1] == ","
 _RAPID = re.compile(r"RAPID[ \t]*(?:/[ \t]*)?")
 
 
@@ -100,17 +119,30 @@ def goto_text(joined: str, n: int, kernel=None) -> tuple[np.ndarray, np.ndarray]
     number reader of :func:`numbers_kernel`, or None (numpy)."""
     body = None
     if joined.startswith("GOTO/"):
-        body = joined[5:].replace("\nGOTO/", ",")
-        if body.translate(_NUMERIC_TEXT):
+        body = joined[5:].replace("\nGOTO/", "\n")
+        if body.translate(_NUMERIC_LINES):
             body = None  # another spelling of the prefix (or bad text): slow path below
     if body is None:
         body, found = _GOTO_PREFIX.subn("", joined)
         if found != n:
             return None
-        body = body.replace("\n", ",")
-        if body.translate(_NUMERIC_TEXT):
+        if body.translate(_NUMERIC_LINES):
             return None
-    raw = np.frombuffer(joined.encode("ascii"), dtype=np.uint8)
+    return _number_rows(body, n, _GOTO_COUNTS, kernel)
+
+
+_GOTO_COUNTS = (3, 6)
+_CIRCLE_COUNTS = (6, 7, 11)
+
+
+def _number_rows(body: str, n: int, allowed: tuple[int, ...], kernel=None
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``n`` lines of comma-separated numbers only (``body``: prefixes removed, lines
+    joined with newlines, already checked to hold only number characters) as values
+    (n, max(allowed)) float64 (NaN-padded) and counts (n,) int8; None if a line has a
+    count not in ``allowed``, an empty field or a number numpy reads differently.
+    ``kernel``: the number reader of :func:`numbers_kernel`, or None (numpy)."""
+    raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
     bounds = np.empty(n + 1, dtype=np.int64)
     newlines = np.flatnonzero(raw == 10)
     if newlines.size != n - 1:
@@ -119,8 +151,12 @@ def goto_text(joined: str, n: int, kernel=None) -> tuple[np.ndarray, np.ndarray]
     bounds[1:-1] = newlines
     bounds[-1] = raw.size
     counts = np.diff(np.searchsorted(np.flatnonzero(raw == 44), bounds)) + 1
-    if not np.all((counts == 3) | (counts == 6)):
+    ok = counts == allowed[0]
+    for c in allowed[1:]:
+        ok |= counts == c
+    if not ok.all():
         return None
+    body = body.replace("\n", ",")
     total = int(counts.sum())
     try:
         flat = read_numbers(body, total, kernel)
@@ -128,9 +164,9 @@ def goto_text(joined: str, n: int, kernel=None) -> tuple[np.ndarray, np.ndarray]
         return None
     if flat.size != total or not np.isfinite(flat).all():
         return None
-    if (flat == -1.0).any() and _EMPTY_FIELD.search(body):
+    if (flat == -1.0).any() and _empty_field(body):
         return None  # numpy reads an empty field as -1
-    values = np.full((n, 6), np.nan)
+    values = np.full((n, max(allowed)), np.nan)
     if np.all(counts == counts[0]):
         width = int(counts[0])
         values[:, :width] = flat.reshape(n, width)
@@ -140,6 +176,68 @@ def goto_text(joined: str, n: int, kernel=None) -> tuple[np.ndarray, np.ndarray]
         cols = np.arange(total) - np.repeat(starts, counts)
         values[rows, cols] = flat
     return values, counts.astype(np.int8)
+
+
+def arc_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``n`` plain MOVARC lines (``MOVARC/cx,cy,cz,i,j,k,r,ANGLE,deg``) or ``n`` plain
+    CIRCLE lines (``CIRCLE/`` and 6, 7 or 11 numbers, no minor words), joined with
+    newlines, all of one word: (values (n, 7) float64 in file units, NaN radius where
+    none is given; counts (n,) of numbers given (MOVARC: 7); angles (n,) degrees (0 for
+    CIRCLE)), exactly the numbers of the grammar's records; None for anything else (then
+    each line goes its own way)."""
+    head = joined[:7]
+    if head not in ("MOVARC/", "CIRCLE/"):
+        return None
+    body = joined[7:].replace("\n" + head, "\n")
+    if len(body) != len(joined) - 7 * n:
+        return None  # a line of another spelling
+    if head == "CIRCLE/":
+        if body.translate(_NUMERIC_LINES):
+            return None
+        got = _number_rows(body, n, _CIRCLE_COUNTS)
+        if got is None:
+            return None
+        values, counts = got
+        return values[:, :7], counts.astype(np.int64), np.zeros(n)
+    # MOVARC: the word ANGLE as the 8th field of every line, blanks allowed around it
+    if (body.count("ANGLE") != n
+            or body.count(",ANGLE") + body.count(" ANGLE") + body.count("\tANGLE") != n
+            or body.count("ANGLE,") + body.count("ANGLE ") + body.count("ANGLE\t") != n):
+        return None
+    if body.replace("ANGLE", "").translate(_NUMERIC_LINES):
+        return None
+    # "inf" cannot come from the text (letters other than e/E are refused above), so an
+    # infinity in column 7 and nowhere else puts every ANGLE in its place
+    got = _number_rows_inf(body.replace("ANGLE", "inf"), n)
+    if got is None:
+        return None
+    return got[:, [0, 1, 2, 3, 4, 5, 6]], np.full(n, 7, dtype=np.int64), got[:, 8].copy()
+
+
+def _number_rows_inf(body: str, n: int) -> np.ndarray | None:
+    """(n, 9) values of MOVARC bodies whose ANGLE became ``inf``; None unless column 7 is
+    +inf on every line and every other value is finite."""
+    raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
+    if int(np.count_nonzero(raw == 44)) != 8 * n:
+        return None
+    newlines = np.flatnonzero(raw == 10)
+    bounds = np.concatenate(([0], newlines, [raw.size]))
+    per_line = np.diff(np.searchsorted(np.flatnonzero(raw == 44), bounds))
+    if newlines.size != n - 1 or not (per_line == 8).all():
+        return None
+    flat_text = body.replace("\n", ",")
+    try:
+        flat = np.fromstring(flat_text, dtype=np.float64, sep=",")
+    except ValueError:
+        return None
+    if flat.size != 9 * n:
+        return None
+    v = flat.reshape(n, 9)
+    if not (v[:, 7] == np.inf).all() or not np.isfinite(v[:, [0, 1, 2, 3, 4, 5, 6, 8]]).all():
+        return None
+    if (flat == -1.0).any() and _empty_field(flat_text):
+        return None
+    return v
 
 
 def _number(text: str) -> float | None:
@@ -174,14 +272,18 @@ def _arc(t: str, lineno: int) -> st.Stmt | None:
 
 def _inert(t: str, lineno: int) -> st.Stmt | None:
     """A plain statement of a known inert major word (``PAINT/COLOR,3``: no effect on the
-    program, dropped by the interpreter), else None."""
-    if t.partition("/")[0].rstrip(" \t") not in INERT_MAJORS:
+    program, dropped by the interpreter), of a known pass-through word (``CUTCOM/LEFT``)
+    or a ``COOLNT``: statements that add an event at most, never change the motion;
+    else None."""
+    if t.partition("/")[0].rstrip(" \t") not in RUN_MAJORS:
         return None
     try:
         stmt = _plain_statement(t, lineno)
     except StatementError:
         return None
-    return stmt if isinstance(stmt, st.Generic) and stmt.major in INERT_MAJORS else None
+    if isinstance(stmt, st.Generic):
+        return stmt if stmt.major in _EVENT_MAJORS else None
+    return stmt if isinstance(stmt, st.Coolnt) else None
 
 
 def _remark(t: str, lineno: int) -> st.CommentStmt | None:
@@ -198,9 +300,18 @@ def _remark(t: str, lineno: int) -> st.CommentStmt | None:
     return st.CommentStmt(lineno, text, "REMARK")
 
 
+_CACHE = StatementCache()
+
+
 def statement(line: str, lineno: int) -> st.Stmt | None:
-    """RAPID, FEDRAT/value[,unit] | FEDRAT/unit,value, REMARK and ``$$`` comment lines;
-    else None."""
+    """RAPID, FEDRAT/value[,unit] | FEDRAT/unit,value, REMARK, ``$$`` comment, plain
+    MOVARC/CIRCLE and inert lines; else None (through :class:`StatementCache`: a line seen
+    before costs a dictionary look-up)."""
+    return _CACHE.get(line, lineno, _statement)
+
+
+def _statement(line: str, lineno: int) -> st.Stmt | None:
+    """:func:`statement` without the cache."""
     t = line.rstrip()
     c = t[:1]
     if c == "R":

@@ -24,6 +24,7 @@ from postproc.parse.builders import (  # noqa: F401  (re-exported)
     Arg,
     StatementError,
     _plain,
+    new_arg,
 )
 from postproc.resources import grammar_path
 
@@ -149,8 +150,16 @@ class StatementParser:
 
     def __init__(self, fast: bool = True) -> None:
         self._tx = _ToStatements()
-        self._lark = _lark(self._tx)
+        self._lark_parser: Lark | None = None
         self.fast = fast
+
+    @property
+    def lark(self) -> Lark:
+        """lark's LALR parser of the grammar, built on first use (~30 ms: most files
+        never need it, their statements all being plain)."""
+        if self._lark_parser is None:
+            self._lark_parser = _lark(self._tx)
+        return self._lark_parser
 
     def parse(self, text: str, line: int) -> st.Stmt | None:
         """Return the record of ``text``; raises :class:`StatementError` with a column.
@@ -159,12 +168,12 @@ class StatementParser:
         tx = self._tx
         tx.blank_separated = False
         if self.fast:
-            stmt = _plain_statement(text, line)
+            stmt = _FAST_CACHE.get(text, line, self._fast_statement)
             if stmt is not None:
                 return stmt
         tx.line = line
         try:
-            stmt = self._lark.parse(text)
+            stmt = self.lark.parse(text)
         except StatementError:
             raise
         except UnexpectedInput as err:
@@ -172,6 +181,22 @@ class StatementParser:
         if isinstance(stmt, st.Generic) and not stmt.raw:
             stmt = st.Generic(stmt.line, stmt.major, _strip_comment(text), stmt.args)
         return stmt
+
+    def _fast_statement(self, text: str, line: int) -> st.Stmt | None:
+        """A plain word statement (:func:`_plain_statement`) or a plain text statement
+        ``TEXT_MAJOR/text`` (the transformer's own ``text_stmt`` on the tokens lark would
+        make), built without lark; None for anything else."""
+        stmt = _plain_statement(text, line)
+        if stmt is not None:
+            return stmt
+        m = _PLAIN_TEXT.fullmatch(text)
+        if m is None or not text.isascii() or _NOT_TEXT.search(text):
+            return None
+        self._tx.line = line
+        children = [Token("TEXT_MAJOR", m.group(1)), Token("SLASH", "/")]
+        if m.group(2):
+            children.append(Token("TEXT", m.group(2)))
+        return self._tx.text_stmt(children)
 
     @property
     def blank_separated(self) -> bool:
@@ -182,9 +207,10 @@ _LOCAL = threading.local()
 
 
 def shared_parser(fast: bool = True) -> StatementParser:
-    """This thread's parser (building lark's LALR tables costs ~20 ms: once per thread,
-    not once per file; the transformer holds per-parse state, so not across threads).
-    ``fast=False``: the lark-only parser."""
+    """This thread's parser (building lark's LALR tables costs ~20-30 ms: once per
+    thread, not once per file, and only when a statement needs lark; the transformer
+    holds per-parse state, so not across threads). ``fast=False``: the lark-only
+    parser."""
     name = "fast" if fast else "lark"
     parser = getattr(_LOCAL, name, None)
     if parser is None:
@@ -198,6 +224,8 @@ _TEXT_MAJORS = {"PARTNO", "PPRINT", "INSERT", "TPRINT", "OPFEATSTART", "OPFEATEN
                 "TOOL", "STOP", "OPSTOP"}
 _PLAIN_MAJOR = re.compile(r"[ \t]*([A-Za-z][A-Za-z0-9_\-]*)[ \t]*(?:/|$)")
 _ATOM = re.compile(r"[^,\s/()'$]+")
+#: an atom, group 1 set when it is a number (``_ATOM`` and ``NUMBER_RE`` in one match)
+_FIELD = re.compile(r"(" + NUMBER_RE.pattern + r")|[^,\s/()'$]+")
 #: characters that make a statement more than plain (left to lark)
 _NOT_PLAIN = re.compile(r"[$'()\f\v\r\n]")
 
@@ -229,29 +257,90 @@ def _plain_statement(text: str, line: int) -> st.Stmt | None:
             body = field.strip(" \t")
             if not body:
                 # an empty field: the column after its comma (the first: after the slash)
-                args.append(Arg("empty", None, pos + 1 if k else slash + 1))
+                args.append(new_arg("empty", None, pos + 1 if k else slash + 1, ""))
             else:
-                if _ATOM.fullmatch(body) is None:
+                atom = _FIELD.fullmatch(body)
+                if atom is None:
                     return None  # blank-separated items, or characters lark must judge
                 col = pos + (len(field) - len(field.lstrip(" \t"))) + 1
-                if NUMBER_RE.fullmatch(body):
+                if atom.group(1) is not None:
                     v = float(body)
                     if not math.isfinite(v):
                         raise StatementError(f"number {body!r} is out of range", col)
-                    args.append(Arg("num", v, col, body))
+                    args.append(new_arg("num", v, col, body))
                 else:
-                    args.append(Arg("word", body.upper(), col, body))
+                    args.append(new_arg("word", body.upper(), col, body))
             pos += len(field) + 1
         if len(args) == 1 and args[0].kind == "empty":
             args = []  # RAPID/ or NURBS/
     builder = _BUILDERS.get(major)
     if builder is None:
-        stmt = st.Generic(line, major, "", tuple(_plain(args)))
-    else:
-        stmt = builder(line, major, major_col, args)
+        return st.Generic(line, major, text.strip(), tuple(_plain(args)))
+    stmt = builder(line, major, major_col, args)
     if isinstance(stmt, st.Generic) and not stmt.raw:
         stmt = st.Generic(stmt.line, stmt.major, text.strip(), stmt.args)
     return stmt
+
+
+class StatementCache:
+    """Records of statement texts seen before, keyed on the exact text: a record depends
+    on its text and on its line only, and the line is only its ``line`` field, so a hit
+    is the stored record with ``line`` replaced (about 0.3 us instead of 5-40 us for
+    splitting and building it again). Bounded: cleared when ``size`` entries are held.
+    Errors are never stored (they are raised afresh). Thread-safe by the GIL (a lost
+    race stores the same record twice)."""
+
+    instances: list[StatementCache] = []
+
+    def __init__(self, size: int = 8192) -> None:
+        self.size = size
+        self.table: dict[str, st.Stmt | None] = {}
+        StatementCache.instances.append(self)
+
+    def get(self, text: str, line: int, build) -> st.Stmt | None:
+        """``build(text, line)``'s record (or None) for ``text`` at ``line``."""
+        table = self.table
+        try:
+            template = table[text]
+        except KeyError:
+            template = build(text, line)
+            if len(table) >= self.size:
+                table.clear()
+            table[text] = template
+            return template
+        return at_line(template, line)
+
+
+def at_line(template: st.Stmt | None, line: int) -> st.Stmt | None:
+    """``template`` with its ``line`` field set to ``line`` (frozen records: a new one,
+    built without re-running ``__init__``; every other field shared, all immutable)."""
+    if template is None or template.line == line:
+        return template
+    out = object.__new__(type(template))
+    d = out.__dict__
+    d.update(template.__dict__)
+    d["line"] = line
+    return out
+
+
+_PLAIN_CACHE = StatementCache()
+_FAST_CACHE = StatementCache()
+#: ``TEXT_MAJOR / text`` as the grammar reads it (TEXT may not start with a blank, ``/`` or
+#: ``$``); with no ``$`` anywhere (no comment) and no other white space (see _NOT_TEXT)
+_PLAIN_TEXT = re.compile(r"[ \t]*(TOOL[ \t]+PATH|PARTNO|PPRINT|INSERT|TPRINT|OPFEATSTART"
+                         r"|OPFEATEND|REMARK|STOP|OPSTOP)[ \t]*/[ \t]*([^\s/$][^$]*)?", re.I)
+_NOT_TEXT = re.compile(r"[$\f\v\r\n]")
+
+
+def clear_caches() -> None:
+    """Empty every statement cache (benchmarks time a first read with this)."""
+    for cache in StatementCache.instances:
+        cache.table.clear()
+
+
+def plain_statement_cached(text: str, line: int) -> st.Stmt | None:
+    """:func:`_plain_statement` through :class:`StatementCache`."""
+    return _PLAIN_CACHE.get(text, line, _plain_statement)
 
 
 def _strip_comment(text: str) -> str:

@@ -8,6 +8,7 @@ at ``file:line:col`` of the offending token.
 
 from __future__ import annotations
 
+import gc
 import re
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from postproc.parse import fastlane
 from postproc.parse import statements as st
 from postproc.parse.dialect import detect_cam_system, detect_units
 from postproc.parse.grammar import StatementError, shared_parser
-from postproc.parse.interpret import Fallback, Interpreter, LineError
+from postproc.parse.interpret import ArcBatch, Fallback, Interpreter, LineError
 from postproc.parse.records import Toolpath
 
 POLICIES = ("default", "lenient", "strict")
@@ -26,7 +27,7 @@ CONVENTIONS = ("nx", "rhr")
 BLOCK = 8192  # GOTO lines converted per numpy call (bounds the temporary memory)
 
 # the end of a run: a line that is neither GOTO nor a possible plain fast-lane statement
-_INERT_WORDS = "|".join(sorted(fastlane.INERT_MAJORS, key=len, reverse=True))
+_INERT_WORDS = "|".join(sorted(fastlane.RUN_MAJORS, key=len, reverse=True))
 _RUN_END = re.compile(r"\n(?!GOTO|RAPID|FEDRAT|REMARK|MOVARC|CIRCLE|\$\$|(?:"
                       + _INERT_WORDS + r")\b)")
 _NOT_GOTO = re.compile(r"\n(?!GOTO)([^\n]*)")  # a line after the first that is no GOTO
@@ -87,7 +88,15 @@ def parse_text(text: str, source: str, *, diag: Diagnostics, policy: str = "defa
     if not fast_lane:
         reader.parser = shared_parser(fast=False)
     del text  # the reader keeps the lines only (peak memory)
-    toolpath = reader.run()
+    # the reader builds many small objects and no reference cycles: the cyclic garbage
+    # collector's passes over them would be 10-15 % of the time for nothing
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        toolpath = reader.run()
+    finally:
+        if collecting:
+            gc.enable()
     if require_motion and not len(toolpath):
         hint = (" (--lenient skipped the statements that do not parse or cannot be honoured;"
                 " an APT source program must go through an APT processor first)"
@@ -207,7 +216,7 @@ class _Reader:
             s = lines[i]
             if s.startswith("GOTO"):
                 # a run of plain GOTO lines, with the plain RAPID/FEDRAT/$$ lines among them
-                j, text, count, inline, numbers = self._run(i) or self._gather(i)
+                j, text, count, inline, numbers, arcs = self._run(i) or self._gather(i)
                 if j == i:  # the GOTO line itself is not plain
                     i = self._slow(i)
                     continue
@@ -226,7 +235,7 @@ class _Reader:
                         numbers += np.searchsorted(at, rows, side="right")
                 snap = interp.snapshot()
                 try:
-                    interp.goto_block(got[0], got[1], numbers, inline)
+                    interp.goto_block(got[0], got[1], numbers, inline, arcs)
                 except Fallback:
                     interp.restore(snap)
                     k = i
@@ -275,6 +284,10 @@ class _Reader:
             if k < 0:
                 break
             k = chunk.find("$", k, end)
+        if "\nMOVARC/" in chunk[:end] or "\nCIRCLE/" in chunk[:end]:
+            got = self._run_arcs(i, chunk[:end])
+            if got is not None:
+                return got
         total = chunk.count("\n", 0, end) + 1
         inline: list[tuple[int, object]] = []
         pieces: list[str] = []
@@ -300,7 +313,62 @@ class _Reader:
             if pos < end:
                 pieces.append(chunk[pos:end])
             count += total - lineno
-        return i + total, "\n".join(pieces), count, inline, None
+        return i + total, "\n".join(pieces), count, inline, None, None
+
+    def _run_arcs(self, i: int, body: str):
+        """:meth:`_run` of a run with MOVARC/CIRCLE lines (``body``: its lines joined):
+        the lines are told apart by their first bytes in numpy, the GOTO lines and the
+        plain arc lines are each joined and converted in bulk (:func:`fastlane.arc_text`),
+        only the other lines one by one. Also returns the GOTOs' line numbers and the
+        :class:`ArcBatch`; None when a bulk conversion declines (then :meth:`_run`)."""
+        data = body.encode("utf-8")  # one byte per character on every line but comments
+        size = len(data)
+        raw = np.frombuffer(data + b"\0\0\0\0", dtype=np.uint8)
+        nl = np.flatnonzero(raw[:size] == 10)
+        starts = np.concatenate(([0], nl + 1))
+        c0, c1, c2, c3 = (raw[starts + k] for k in range(4))
+        is_goto = c0 == 71  # G: every line of a run starts with one of its words
+        is_movarc = (c0 == 77) & (c1 == 79) & (c2 == 86) & (c3 == 65)  # MOVA
+        is_circle = (c0 == 67) & (c1 == 73) & (c2 == 82)  # CIR
+        other = ~(is_goto | is_movarc | is_circle)
+        gotos_before = np.cumsum(is_goto) - is_goto
+        cut = len(starts)
+        inline: list[tuple[int, object]] = []
+        where: list[int] = []  # the line of each inline statement
+        statement = fastlane.statement
+        lines = self.lines
+        for k in np.flatnonzero(other).tolist():
+            stmt = statement(lines[i + k], i + k + 1)
+            if stmt is None:  # not a plain statement: the run ends before it
+                cut = k
+                break
+            inline.append((int(gotos_before[k]), stmt))
+            where.append(k)
+        last_goto = int(np.flatnonzero(is_goto[:cut])[-1])
+        if (is_movarc[last_goto:cut] | is_circle[last_goto:cut]).any():
+            # an arc after the last GOTO ends in the next run: this one stops at that GOTO
+            cut = last_goto + 1
+            inline = [x for x, k in zip(inline, where, strict=True) if k < cut]
+        count = int(np.count_nonzero(is_goto[:cut]))
+        batch = None
+        for flag in (is_movarc[:cut], is_circle[:cut]):
+            rows = np.flatnonzero(flag)
+            if not rows.size:
+                continue
+            text = "\n".join([lines[i + k] for k in rows.tolist()])
+            got = fastlane.arc_text(text, rows.size) if text.isascii() else None
+            if got is None:
+                return None
+            values, nvalues, angle = got
+            m = rows.size
+            movarc = bool(is_movarc[rows[0]])
+            part = ArcBatch(gotos_before[rows].astype(np.int64), i + 1 + rows, values, nvalues,
+                            np.full(m, movarc), angle, np.zeros(m), np.zeros(m, dtype=bool),
+                            angle > 0 if movarc else np.ones(m, dtype=bool))
+            batch = ArcBatch.concat(batch, part)
+        goto_rows = np.flatnonzero(is_goto[:cut])
+        text = "\n".join([lines[i + k] for k in goto_rows.tolist()])
+        return i + cut, text, count, inline, (i + 1 + goto_rows).astype(np.int64), batch
 
     def _gather(self, i: int):
         """Like :meth:`_run`, line by line (GOTO lines with ``$$`` comments, and GOTOs
@@ -320,21 +388,9 @@ class _Reader:
             if t.startswith("GOTO"):
                 nxt = j + 1
                 if "$" in t:
-                    t = t.rstrip()
-                    if t.endswith("$") and not t.endswith("$$"):
-                        # joined literally, as the pre-pass does (:meth:`_logical`)
-                        parts = [t[:-1]]
-                        while nxt < n:
-                            u = lines[nxt].rstrip()
-                            nxt += 1
-                            if u.endswith("$") and not u.endswith("$$"):
-                                parts.append(u[:-1])
-                                continue
-                            parts.append(u)
-                            break
-                        else:
-                            break  # the file ends inside it: the slow path reports it
-                        t = "".join(parts)
+                    t, nxt = self._joined(j)
+                    if t is None:
+                        break  # the file ends inside it: the slow path reports it
                     if "$" in t:
                         t = strip_comment(t)
                         if t is None:
@@ -343,12 +399,38 @@ class _Reader:
                 numbers.append(j + 1)
                 j = nxt
                 continue
+            nxt = j + 1
+            if "$" in t and (t.startswith("CIRCLE") or t.startswith("MOVARC")):
+                t, nxt = self._joined(j)  # Creo continues every CIRCLE
+                if t is None:
+                    break
             stmt = statement(t, j + 1) if t[:1] in "RF$" or t[:1].isalpha() else None
             if stmt is None:
                 break
             inline.append((len(block), stmt))
-            j += 1
-        return j, "\n".join(block), len(block), inline, np.array(numbers, dtype=np.int64)
+            j = nxt
+        return (j, "\n".join(block), len(block), inline, np.array(numbers, dtype=np.int64),
+                None)
+
+    def _joined(self, j: int) -> tuple[str | None, int]:
+        """Line ``j`` with its ``$`` continuation lines joined literally, as the pre-pass
+        does (:meth:`_logical`), and the index after them; (None, j) if the file ends
+        inside it. A line without a continuation comes back stripped on the right."""
+        lines = self.lines
+        t = lines[j].rstrip()
+        nxt = j + 1
+        if not (t.endswith("$") and not t.endswith("$$")):
+            return t, nxt
+        parts = [t[:-1]]
+        while nxt < len(lines):
+            u = lines[nxt].rstrip()
+            nxt += 1
+            if u.endswith("$") and not u.endswith("$$"):
+                parts.append(u[:-1])
+                continue
+            parts.append(u)
+            return "".join(parts), nxt
+        return None, j
 
     def _one(self, k: int) -> int:
         """The statement at physical line ``k`` (a GOTO or a plain fast-lane statement)
