@@ -53,6 +53,9 @@ def compile_text_kernels() -> float:
 
     t0 = time.perf_counter()
     body = b"N10 G1 X1.5 Y-2. Z.25 F1000\n"
-    scan(np.frombuffer(body, dtype=np.uint8), check._POW10, check._CLASS)
+    size = len(body) // 2 + 1
+    scan(np.frombuffer(body, dtype=np.uint8), check._POW10, check._CLASS,
+         np.empty(size, np.int64), np.empty(size, np.uint8), np.empty(size),
+         np.empty(size, np.int64), np.empty(size, np.int64), 0, 0, 0)
     read_csv(np.frombuffer(b"1.5,-2,3e2", dtype=np.uint8), np.empty(3), fastlane._POW10)
     return time.perf_counter() - t0

@@ -24,19 +24,15 @@ def _njit(fn):
 
 
 @_njit
-def scan(b, pow10, classes):
-    """Words of the bytes ``b`` (uint8 (n,)): (count, starts, letters, values, rows,
-    lengths), the arrays sized n // 2 + 1 and valid up to ``count``. ``pow10[p + WIDTH]``
+def scan(b, pow10, classes, starts, letters, values, rows, lengths, base, offset, row0):
+    """Words of the bytes ``b`` (uint8 (n,)) written into ``starts``, ``letters``,
+    ``values``, ``rows``, ``lengths`` from index ``base`` on (room for n // 2 + 1 words:
+    a word takes two bytes at least); returns their count. ``offset`` and ``row0`` are
+    added to the starts and rows (``b`` a piece of a longer text). ``pow10[p + WIDTH]``
     is 10**p; ``classes`` (256,) the byte classes of check.py (1 digit, 2 point, 4 upper
     case, 8 part of a name)."""
     n = b.size
-    size = n // 2 + 1
-    starts = np.empty(size, np.int64)
-    letters = np.empty(size, np.uint8)
-    values = np.empty(size, np.float64)
-    rows = np.empty(size, np.int64)
-    lengths = np.empty(size, np.int64)
-    count = 0
+    count = base
     row = 0
     prev_name = False
     i = 0
@@ -80,10 +76,10 @@ def scan(b, pow10, classes):
                         value = mantissa / pow10[after + WIDTH]
                     if sign == 1 and b[first] == 45:
                         value = -value
-                    starts[count] = i
+                    starts[count] = i + offset
                     letters[count] = c
                     values[count] = value
-                    rows[count] = row
+                    rows[count] = row + row0
                     lengths[count] = length + sign
                     count += 1
                     i = end  # the number's bytes start no word; its last is a name byte
@@ -91,4 +87,4 @@ def scan(b, pow10, classes):
                     continue
         prev_name = (k & 8) != 0
         i += 1
-    return count, starts, letters, values, rows, lengths
+    return count - base

@@ -23,7 +23,6 @@ Ranges come from the profile (``[controller] max_spindle_speed``, ``max_tool_num
 from __future__ import annotations
 
 import math
-import os
 import re
 import sys
 from dataclasses import dataclass
@@ -379,15 +378,18 @@ def scan_words(body: bytes):
     return _scan_chunks(body)
 
 
-SCAN_THREAD_MIN_BYTES = 4 << 20  # texts from this size are scanned in pieces over threads
+# The kernel can scan pieces of a text in threads (``threads``); measured on 60 MB it
+# gains nothing (0.14-0.20 s on two threads against 0.14-0.16 s on one: the scan waits on
+# memory), so one thread it is unless asked.
+SCAN_THREADS = 1
 
 
 def _scan_with_kernel(body: bytes, threads: int | None = None):
     """The kernel's words of ``body``: pieces cut at line ends (a word never spans one)
-    scanned in threads (the kernel runs without the GIL), joined with their offsets."""
+    scanned in threads (the kernel runs without the GIL) into one set of arrays, each
+    piece into its own stretch (room for piece // 2 + 1 words), then moved together."""
     b = np.frombuffer(body, dtype=np.uint8)
-    if threads is None:
-        threads = _cores() if b.size >= SCAN_THREAD_MIN_BYTES else 1
+    threads = SCAN_THREADS if threads is None else threads
     cuts = [0]
     for t in range(1, threads):
         at = body.find(b"\n", b.size * t // threads)
@@ -395,31 +397,35 @@ def _scan_with_kernel(body: bytes, threads: int | None = None):
             break
         cuts.append(at + 1)
     cuts.append(b.size)
-    pieces = [b[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)]
-    if len(pieces) == 1:
-        found = [_SCAN_KERNEL(pieces[0], _POW10, _CLASS)]
+    spans = list(zip(cuts[:-1], cuts[1:], strict=True))
+    bases = np.cumsum([0] + [(hi - lo) // 2 + 1 for lo, hi in spans])
+    total = int(bases[-1])  # pages never written cost no memory
+    out = (np.empty(total, np.int64), np.empty(total, np.uint8), np.empty(total, np.float64),
+           np.empty(total, np.int64), np.empty(total, np.int64))
+    rows0 = [0]
+    for lo, hi in spans[:-1]:
+        rows0.append(rows0[-1] + int(np.count_nonzero(b[lo:hi] == 10)))
+
+    def piece(j: int) -> int:
+        lo, hi = spans[j]
+        return _SCAN_KERNEL(b[lo:hi], _POW10, _CLASS, *out, int(bases[j]), lo, rows0[j])
+
+    if len(spans) == 1:
+        counts = [piece(0)]
     else:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(len(pieces)) as pool:
-            found = list(pool.map(lambda piece: _SCAN_KERNEL(piece, _POW10, _CLASS), pieces))
-    parts, row0 = [], 0
-    for lo, piece, (count, starts, letters, values, rows, lengths) in zip(
-            cuts, pieces, found, strict=False):
-        if count:
-            parts.append((starts[:count] + lo, letters[:count], values[:count],
-                          rows[:count] + row0, lengths[:count]))
-        row0 += int(np.count_nonzero(piece == 10))
-    if not parts:
+        with ThreadPoolExecutor(len(spans)) as pool:
+            counts = list(pool.map(piece, range(len(spans))))
+    filled = 0
+    for j, count in enumerate(counts):  # move each piece's words after the ones before
+        if count and int(bases[j]) != filled:
+            for arr in out:
+                arr[filled:filled + count] = arr[int(bases[j]):int(bases[j]) + count]
+        filled += count
+    if filled == 0:
         return None
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
-
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return os.cpu_count() or 1
+    return tuple(arr[:filled] for arr in out)
 
 
 # byte classes of the scan (one table lookup per byte)
