@@ -219,16 +219,18 @@ class Chains(_Strict):
 
 def _frame(z: np.ndarray, x: np.ndarray | None) -> np.ndarray:
     """(3,3) rotation whose third column is ``z`` (and first ``x`` when given)."""
-    return _frame_of(tuple(float(c) for c in z),
-                     None if x is None else tuple(float(c) for c in x)).copy()
+    # keyed on the bits (a -0.0 and a 0.0 component give differently signed zeros)
+    return _frame_of(np.asarray(z, dtype=float).tobytes(),
+                     None if x is None else np.asarray(x, dtype=float).tobytes()).copy()
 
 
 @functools.lru_cache(maxsize=1024)
-def _frame_of(z: tuple[float, ...], x: tuple[float, ...] | None) -> np.ndarray:
-    """``_frame`` of plain tuples, computed once per distinct mount (profiles are frozen;
-    the transition planner and the emitter's per-move FK ask for the same frames)."""
-    z = np.array(z, dtype=float)
-    x = None if x is None else np.array(x, dtype=float)
+def _frame_of(z_bits: bytes, x_bits: bytes | None) -> np.ndarray:
+    """``_frame`` of the float64 bytes of ``z`` and ``x``, computed once per distinct
+    mount (profiles are frozen; the transition planner and the emitter's per-move FK ask
+    for the same frames)."""
+    z = np.frombuffer(z_bits, dtype=float).copy()
+    x = None if x_bits is None else np.frombuffer(x_bits, dtype=float).copy()
     z = z / np.linalg.norm(z)
     if x is None:
         helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -335,10 +337,21 @@ class Machine(_Strict):
     @property
     def twists(self) -> np.ndarray:
         """(k, 6) twists ``(v, w)`` in output order (base frame, joints at zero)."""
-        return _twists_of(self.axes).copy()
+        key = tuple((a.kind, np.asarray(a.direction, dtype=float).tobytes(),
+                     None if a.point is None else np.asarray(a.point, dtype=float).tobytes())
+                    for a in self.axes)  # the bits: -0.0 and 0.0 stay apart
+        return _twists_of(key, self.axes).copy()
 
 
-@functools.lru_cache(maxsize=256)
-def _twists_of(axes: tuple[Axis, ...]) -> np.ndarray:
-    """``Machine.twists`` of a (frozen, hashable) axis tuple, computed once."""
-    return np.array([a.twist for a in axes])
+_TWISTS: dict = {}
+
+
+def _twists_of(key: tuple, axes: tuple[Axis, ...]) -> np.ndarray:
+    """``Machine.twists`` of ``axes``, computed once per ``key`` (their kinds, directions
+    and points as float64 bytes)."""
+    found = _TWISTS.get(key)
+    if found is None:
+        if len(_TWISTS) > 256:
+            _TWISTS.clear()
+        found = _TWISTS[key] = np.array([a.twist for a in axes])
+    return found
