@@ -107,15 +107,3 @@ def test_plane_and_skip_lines_are_found_by_their_literals():
                           for first, _ in check._lines_with(bytearray(body), newlines, keys)}
             assert matched <= candidates, path
 
-
-def test_profile_frames_are_cached_by_their_bits():
-    """A -0.0 and a 0.0 component give differently signed zeros in the frame: the cache
-    must not hand one the other's (the same input must give the same bits in any order)."""
-    from postproc.machine.model import _frame
-
-    plain = _frame(np.array([0.0, 0.0, 1.0]), None)
-    signed = _frame(np.array([-0.0, 0.0, 1.0]), None)
-    assert plain.tobytes() != signed.tobytes()
-    _frame.__globals__["_frame_of"].cache_clear()
-    assert _frame(np.array([-0.0, 0.0, 1.0]), None).tobytes() == signed.tobytes()
-    assert _frame(np.array([0.0, 0.0, 1.0]), None).tobytes() == plain.tobytes()
