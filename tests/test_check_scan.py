@@ -107,3 +107,13 @@ def test_plane_and_skip_lines_are_found_by_their_literals():
                           for first, _ in check._lines_with(bytearray(body), newlines, keys)}
             assert matched <= candidates, path
 
+
+def test_one_line_programs_are_scanned():
+    """A program of one line (no line end) holding a skip key or a plane key."""
+    machine = load_machine("generic-3axis")
+    for text in ("%", "G1 X1 CYCLE81(1)", "G68.2 X0 Y0 Z0 I0 J0 K0", "N10 G1 X1e9"):
+        found, _ = check.scan_program(text, machine)
+        old_style = check.scan_program(text + "\n", machine)[0]
+        assert [(v.line, v.message) for v in found] == [(v.line, v.message) for v in old_style]
+    found, _ = check.scan_program("G1 X99999", machine)
+    assert found and "X99999" in found[0].message

@@ -234,6 +234,8 @@ def _lines_with(body: bytearray, newlines: np.ndarray, keys: tuple[bytes, ...]
     hits = _find_all(body, keys)
     if not hits:
         return []
+    if newlines.size == 0:  # one line
+        return [(0, len(body))]
     rows = np.unique(np.searchsorted(newlines, hits))
     starts = np.where(rows > 0, newlines[np.maximum(rows - 1, 0)] + 1, 0)
     ends = np.where(rows < newlines.size, newlines[np.minimum(rows, newlines.size - 1)],
