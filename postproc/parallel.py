@@ -15,8 +15,18 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 MIN_ROWS_PER_THREAD = 65_536  # below this, a thread costs more than it saves
-_POOL: ThreadPoolExecutor | None = None
+_POOLS: dict[str, tuple[int, ThreadPoolExecutor]] = {}  # name -> (pid, pool)
 _THREADS: int | None = None
+
+
+def thread_pool(name: str, workers: int) -> ThreadPoolExecutor:
+    """This process's thread pool ``name``: made on first use, and made again in a child
+    process (a pool inherited through ``fork`` has no threads and would never run)."""
+    found = _POOLS.get(name)
+    if found is None or found[0] != os.getpid():
+        found = _POOLS[name] = (os.getpid(), ThreadPoolExecutor(
+            max_workers=workers, thread_name_prefix=f"postproc-{name}"))
+    return found[1]
 
 
 def threads() -> int:
@@ -46,8 +56,6 @@ def map_rows(fn: Callable[[np.ndarray], tuple[np.ndarray, ...]], rows: np.ndarra
     count = min(threads(), max(1, rows.size // max(1, min_rows)))
     if count <= 1:
         return fn(rows)
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max(2, threads()), thread_name_prefix="postproc-rows")
-    parts = list(_POOL.map(fn, np.array_split(rows, count)))
+    pool = thread_pool("rows", max(2, threads()))
+    parts = list(pool.map(fn, np.array_split(rows, count)))
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))

@@ -45,3 +45,23 @@ def test_deviations_in_threads_are_the_single_thread_ones(monkeypatch):
         lambda part: deviation_at(machine, tp, joints, steps, part, MIDPOINT), moves,
         min_rows=500)
     assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
+
+
+def test_a_forked_child_makes_its_own_pool(monkeypatch):
+    """A pool inherited through fork has no threads: the child must not use it (it would
+    wait for ever)."""
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        return
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    rows = np.arange(100)
+    parallel.map_rows(lambda r: (r + 1,), rows, min_rows=10)  # the parent's pool exists
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        got = pool.apply_async(_child_sum, (rows,)).get(timeout=60)
+    assert got == int((rows + 1).sum())
+
+
+def _child_sum(rows: np.ndarray) -> int:
+    return int(parallel.map_rows(lambda r: (r + 1,), rows, min_rows=10)[0].sum())

@@ -54,7 +54,6 @@ JIT_MIN_POSES = _env_int("POSTPROC_JIT_MIN_POSES", 300_000)
 THREAD_MIN_POSES = 2048
 _RUN_POSES: int | None = None  # poses of the run being compensated (run_size)
 _THREADS: int | None = None  # None: the cores this process may use
-_POOL = None
 
 
 def threads() -> int:
@@ -263,13 +262,10 @@ def newton_jit(model, q0: np.ndarray, target_p: np.ndarray, target_k: np.ndarray
 
 
 def _thread_pool():
-    global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
+    """This process's pool of kernel threads (made again after a fork)."""
+    from postproc.parallel import thread_pool
 
-        _POOL = ThreadPoolExecutor(max_workers=max(2, threads()),
-                                   thread_name_prefix="postproc-newton")
-    return _POOL
+    return thread_pool("newton", max(2, threads()))
 
 
 def compile_ahead() -> float:
