@@ -143,10 +143,8 @@ def _init_worker(setup: tuple, threads: int | None = None) -> None:
     _SETUP = setup
     if threads is not None:  # the pool shares the cores: fewer kernel threads each
         from postproc import parallel
-        from postproc.compensate import jitnewton
 
-        jitnewton.set_threads(threads)
-        parallel.set_threads(threads)
+        parallel.set_threads(threads)  # the compensation kernel's threads too
 
 
 def post_text(name: str, text: str | None, setup: tuple, options: RunOptions

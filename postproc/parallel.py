@@ -45,6 +45,7 @@ def threads() -> int:
 
 
 def set_threads(n: int | None) -> None:
+    """Threads for this process's compiled kernels and row-wise work (None: the cores)."""
     global _THREADS
     _THREADS = n
 

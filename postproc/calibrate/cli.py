@@ -340,10 +340,7 @@ def simulate_cmd(
     from postproc.machine import load_machine
 
     m = load_machine(machine)
-    try:
-        text = program.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"program {program} not found") from None
+    text = _text(program)
     setup = TrueSetup(load_error_map(truth, m), _vector(sphere, "--sphere"),
                       0.5 * (sphere_diameter + stylus_diameter), repeatability * 1e-3, seed)
     length = m.tool_length if probe_length is None else probe_length

@@ -53,24 +53,20 @@ JIT_MIN_POSES = _env_int("POSTPROC_JIT_MIN_POSES", 300_000)
 # Chunks below this many poses per thread run in one thread.
 THREAD_MIN_POSES = 2048
 _RUN_POSES: int | None = None  # poses of the run being compensated (run_size)
-_THREADS: int | None = None  # None: the cores this process may use
-
-
 def threads() -> int:
-    """Threads the kernel uses: ``POSTPROC_THREADS``, else set_threads(), else all cores."""
-    n = _env_int("POSTPROC_THREADS", 0) or _THREADS
-    if not n:
-        try:
-            n = len(os.sched_getaffinity(0))
-        except AttributeError:
-            n = os.cpu_count() or 1
-    return max(1, n)
+    """Threads the kernel uses: those of ``postproc.parallel.threads`` (``POSTPROC_THREADS``,
+    else ``set_threads``, else all cores)."""
+    from postproc.parallel import threads as process_threads
+
+    return process_threads()
 
 
 def set_threads(n: int | None) -> None:
-    """Threads of the kernel in this process (batch workers use 1: the pool has the cores)."""
-    global _THREADS
-    _THREADS = n
+    """Threads of the kernel and of every row-wise stage in this process (batch workers
+    use 1: the pool has the cores); ``postproc.parallel.set_threads``."""
+    from postproc.parallel import set_threads as set_process_threads
+
+    set_process_threads(n)
 
 
 @contextmanager

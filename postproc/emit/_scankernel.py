@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-WIDTH = 16  # as check.WIDTH: longer numbers are read as inf
+from postproc.emit.check import WIDTH  # longer numbers are read as inf
 
 
 def _njit(fn):

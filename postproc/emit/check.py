@@ -195,12 +195,6 @@ def check_compensation(machine, toolpath: Toolpath, before: np.ndarray, after: n
 
 # --- the emitted program -----------------------------------------------------------------
 
-# a word: address letter (not part of a longer name) and its number; Sinumerik writes
-# modulo axes as B=DC(10.0) / ACP / ACN
-_WORD = re.compile(
-    rb"\n|(?<![A-Za-z0-9_.])([A-Z])(?:=(?:DC|ACP|ACN|AC|IC)\()?"
-    rb"([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)")
-_NONFINITE = re.compile(rb"(?i)(?<![A-Za-z])(?:nan|inf)(?![A-Za-z])")
 _COMMENT_PAREN = re.compile(rb"\([^)\n]*\)")
 _COMMENT_SEMI = re.compile(rb";[^\n]*")
 _HH_SKIP = re.compile(rb"(?m)^(\s*\d+\s+)?(?:CC |BLK FORM|BEGIN PGM|END PGM|CYCL DEF|PLANE|"

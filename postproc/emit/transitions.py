@@ -219,43 +219,34 @@ class TransitionPlanner:
     # --- geometry -------------------------------------------------------------------
     def prefetch(self, indices) -> None:
         """Compute for the CL moves ``indices`` at once (one vectorised FK call, not one per
-        transition) what ``above`` and ``approach_distance`` need: the joint step per mm up
-        the tool axis and the machine's +Z in the workpiece frame."""
-        s = self.setup
+        transition) what ``above`` and ``approach_distance`` need: the machine's +Z in the
+        workpiece frame and, in joint output, the joint step per mm up the tool axis."""
         n = len(self.values)
-        idx = np.unique(np.clip(np.asarray(indices, dtype=np.int64), 0, max(n - 1, 0)))
-        if n == 0 or s.tcp or not hasattr(self.machine, "tool_home") or idx.size == 0:
+        if n == 0 or not hasattr(self.machine, "tool_home"):
+            return
+        idx = np.unique(np.clip(np.asarray(indices, dtype=np.int64), 0, n - 1))
+        if idx.size == 0:
             return
         from postproc.kinematics.forward import workpiece_transform
 
         q = np.asarray(self.joints, dtype=float)[idx]
-        k = np.asarray(self.axes, dtype=float)[idx]
-        steps = linear_step(self.machine, q, self.rotary, k, self.tool_length)
-        steps[:, self.rotary] = 0.0
         ups = workpiece_transform(self.machine, q)[:, 2, :3]
-        for j, i in enumerate(idx.tolist()):
-            self._steps[i] = steps[j]
-            self._ups[i] = ups[j]
+        self._ups.update(zip(idx.tolist(), ups, strict=True))
+        if not self.setup.tcp:
+            k = np.asarray(self.axes, dtype=float)[idx]
+            steps = linear_step(self.machine, q, self.rotary, k, self.tool_length)
+            steps[:, self.rotary] = 0.0
+            self._steps.update(zip(idx.tolist(), steps, strict=True))
 
     def _step(self, i: int) -> np.ndarray:
-        step = self._steps.get(i)
-        if step is None:
-            q = np.asarray(self.joints[i : i + 1], dtype=float)
-            k = np.asarray(self.axes[i], dtype=float)
-            step = linear_step(self.machine, q, self.rotary, k[None], self.tool_length)[0]
-            step[self.rotary] = 0.0
-            self._steps[i] = step
-        return step
+        if i not in self._steps:
+            self.prefetch([i])
+        return self._steps[i]
 
     def _up(self, i: int) -> np.ndarray:
-        up = self._ups.get(i)
-        if up is None:
-            from postproc.kinematics.forward import workpiece_transform
-
-            q = np.asarray(self.joints[i : i + 1], dtype=float)
-            up = workpiece_transform(self.machine, q)[0, 2, :3]
-            self._ups[i] = up
-        return up
+        if i not in self._ups:
+            self.prefetch([i])
+        return self._ups[i]
 
     def above(self, i: int, distance: float) -> np.ndarray:
         """Output values (k,) of CL move ``i`` moved ``distance`` mm up its tool axis

@@ -41,23 +41,22 @@ def read_csv(b, out, pow10):
         digits = 0  # significant digits in the mantissa
         seen = 0  # digits of the number, leading zeros included
         scale = 0  # power of ten of the mantissa's last digit
-        while i < n and 48 <= b[i] <= 57:
+        point = False
+        while i < n:  # digits, with one point among them
+            if b[i] == 46 and not point:
+                point = True
+                i += 1
+                continue
+            if not 48 <= b[i] <= 57:
+                break
             d = b[i] - 48
             if digits > 0 or d != 0:
                 mantissa = mantissa * 10 + d
                 digits += 1
             seen += 1
-            i += 1
-        if i < n and b[i] == 46:
-            i += 1
-            while i < n and 48 <= b[i] <= 57:
-                d = b[i] - 48
-                if digits > 0 or d != 0:
-                    mantissa = mantissa * 10 + d
-                    digits += 1
-                seen += 1
+            if point:
                 scale -= 1
-                i += 1
+            i += 1
         if seen == 0 or digits > 15:
             return -1
         if i < n and (b[i] == 101 or b[i] == 69):  # e E
