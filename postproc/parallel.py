@@ -15,6 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 MIN_ROWS_PER_THREAD = 65_536  # below this, a thread costs more than it saves
+MAX_ROWS_PER_PIECE = 131_072  # longer problems go in pieces of this (bounded temporaries)
 _POOLS: dict[str, tuple[int, ThreadPoolExecutor]] = {}  # name -> (pid, pool)
 _THREADS: int | None = None
 
@@ -51,12 +52,20 @@ def set_threads(n: int | None) -> None:
 
 
 def map_rows(fn: Callable[[np.ndarray], tuple[np.ndarray, ...]], rows: np.ndarray,
-             min_rows: int = MIN_ROWS_PER_THREAD) -> tuple[np.ndarray, ...]:
+             min_rows: int = MIN_ROWS_PER_THREAD, max_rows: int = MAX_ROWS_PER_PIECE
+             ) -> tuple[np.ndarray, ...]:
     """``fn(rows)`` (a tuple of arrays whose first axis follows ``rows``), computed on
-    pieces of ``rows`` in threads and joined in order; ``fn`` must be row-wise."""
+    pieces of ``rows`` in threads and joined in order; ``fn`` must be row-wise. No piece
+    is longer than ``max_rows``, so the temporaries of ``fn`` stay a few pieces' worth
+    however long ``rows`` is (at 1 M moves the linearisation screen peaked 370 MB above
+    its inputs in two halves)."""
     count = min(threads(), max(1, rows.size // max(1, min_rows)))
-    if count <= 1:
+    pieces = max(count, -(-rows.size // max(1, max_rows)))
+    if pieces <= 1:
         return fn(rows)
-    pool = thread_pool("rows", max(2, threads()))
-    parts = list(pool.map(fn, np.array_split(rows, count)))
+    split = np.array_split(rows, pieces)
+    if count <= 1:
+        parts = [fn(part) for part in split]
+    else:
+        parts = list(thread_pool("rows", max(2, threads())).map(fn, split))
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))

@@ -101,3 +101,23 @@ def test_slerp_and_distances():
     np.testing.assert_allclose(d, [[1.0, 1.0]])
     off = np.array([[[0.0, np.sin(0.1), np.cos(0.1)]]])
     np.testing.assert_allclose(great_circle_angle(off, k0, k1), [[0.1]], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["hermle-c42", "dmu-65-monoblock"])
+def test_linearize_reuses_the_first_solve_exactly(name):
+    """Linearisation starts from the rotary solutions ``solve_joints`` kept (restoring the
+    second angle it set at singular poses): the refined path is bit for bit the one it
+    gets by solving every pose again. The path starts on the singular direction (0, 0, 1),
+    so the restored rows are exercised."""
+    machine = load_machine(name)
+    path = coarse_path()
+    diag = Diagnostics(quiet=True)
+    joints = solve_joints(machine, path, diag=diag)
+    assert joints.singular.any() and "solved_rows" in joints.meta
+    kept = linearize(machine, path, joints, diag=diag)
+    joints.meta.pop("solved_rows")
+    again = linearize(machine, path, joints, diag=diag)
+    assert len(kept[0]) == len(again[0]) > len(path)
+    assert np.array_equal(kept[0].positions, again[0].positions)
+    assert np.array_equal(kept[1].joints, again[1].joints)
+    assert np.array_equal(kept[1].reconfigure, again[1].reconfigure)

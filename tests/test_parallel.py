@@ -25,6 +25,23 @@ def test_map_rows_joins_the_pieces_in_order(monkeypatch):
     assert np.array_equal(got[1], np.stack([rows, rows + 1], axis=1))
 
 
+def test_map_rows_cuts_long_problems_into_bounded_pieces(monkeypatch):
+    """One thread or two, no call of ``fn`` sees more than ``max_rows`` rows, and the
+    pieces join to the whole in order."""
+    rows = np.arange(1003)
+    for threads in ("1", "2"):
+        monkeypatch.setenv("POSTPROC_THREADS", threads)
+        seen: list[int] = []
+
+        def fn(r, seen=seen):
+            seen.append(r.size)
+            return (r * 3,)
+
+        got = parallel.map_rows(fn, rows, min_rows=10, max_rows=100)
+        assert np.array_equal(got[0], rows * 3)
+        assert max(seen) <= 100 and sum(seen) == rows.size and len(seen) == 11
+
+
 def test_deviations_in_threads_are_the_single_thread_ones(monkeypatch):
     machine = load_machine("hermle-c42")
     t = np.linspace(0, 40 * np.pi, 4000)

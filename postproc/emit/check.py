@@ -293,6 +293,7 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
                 out.append(Violation(*line_of(at), "a value that is not a finite number"))
                 break
             at = lower.find(token, at + 1)
+    del lower  # a copy of the whole text
     newlines = np.flatnonzero(np.frombuffer(body, dtype=np.uint8) == 10)
     lines_total = newlines.size + 1
     plane = np.zeros(0, dtype=bool)
@@ -319,7 +320,7 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
         while at >= 0:
             body[at:at + len(prefix)] = b"\x01" * len(prefix)
             at = body.find(prefix, at + len(prefix))
-    words = scan_words(bytes(body))
+    words = scan_words(body)  # the bytearray itself (a copy would be the text again)
     if words is None:
         return out, {}
     starts, letters, values, row, digits = words
@@ -351,7 +352,7 @@ SCAN_JIT_MIN_BYTES_LOADED = 2 << 20  # ... from this size when numba is imported
 _SCAN_KERNEL = None
 
 
-def scan_words(body: bytes):
+def scan_words(body: bytes | bytearray):
     """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more by the numba
     kernel of ``_scankernel.py`` (the same words and bits; below that size numba's import
     costs more than it saves: docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when
@@ -380,11 +381,12 @@ def scan_words(body: bytes):
 SCAN_THREADS = 1
 
 
-def _scan_with_kernel(body: bytes, threads: int | None = None):
+def _scan_with_kernel(body: bytes | bytearray, threads: int | None = None):
     """The kernel's words of ``body``: pieces cut at line ends (a word never spans one)
     scanned in threads (the kernel runs without the GIL) into one set of arrays, each
     piece into its own stretch (room for piece // 2 + 1 words), then moved together."""
     b = np.frombuffer(body, dtype=np.uint8)
+    b.flags.writeable = False  # the kernel's cached type (a bytearray's view is writable)
     threads = SCAN_THREADS if threads is None else threads
     cuts = [0]
     for t in range(1, threads):
@@ -435,7 +437,7 @@ _CLASS[95] = _NAME
 _CLASS[1] = _FILLER
 
 
-def _scan_chunks(body: bytes):
+def _scan_chunks(body: bytes | bytearray):
     """Every address word of the program bytes ``body`` (comments blanked, 0x01 filler
     after a Sinumerik modulo prefix): (starts, letters, values, rows, lengths) over the W
     words, or None. A word: an upper-case letter not preceded by a letter, digit, ``_`` or

@@ -159,14 +159,16 @@ def deviation_ratio(
     tolerance ``(mm, rad)``. Every move is screened at its midpoint (where a joint
     interpolation deviates most for small steps); only moves that come within a quarter
     of the tolerance there are sampled at every fraction of SAMPLES."""
-    from postproc.parallel import map_rows
+    from postproc.parallel import MAX_ROWS_PER_PIECE, map_rows
 
     steps = joint_steps(machine, joints.joints)
     tip, ang = map_rows(  # row-wise: the cores share the moves, the same values
         lambda part: deviation_at(machine, toolpath, joints, steps, part, MIDPOINT), moves)
     ratio = np.maximum(tip / tol[0], ang / tol[1])
     close = ratio > 0.25
-    tip, ang = deviation_at(machine, toolpath, joints, steps, moves[close], SAMPLES)
+    tip, ang = map_rows(
+        lambda part: deviation_at(machine, toolpath, joints, steps, part, SAMPLES),
+        moves[close], max_rows=MAX_ROWS_PER_PIECE // SAMPLES.size)
     ratio[close] = np.maximum(ratio[close], np.maximum(tip / tol[0], ang / tol[1]))
     return ratio
 
@@ -277,6 +279,19 @@ def refined_solutions(machine, toolpath: Toolpath, new_index: np.ndarray, previo
     return previous.placed(len(toolpath), new_index, rotary_solutions(machine, axes[new]), new)
 
 
+def solved_solutions(joints: JointPath):
+    """The rotary solutions ``solve_joints`` solved ``joints`` from, as they were before
+    it set the second angle of singular poses (None when it did not keep them)."""
+    kept = joints.meta.get("solved_rows")
+    if kept is None or kept[0].theta.shape[1] != len(joints):
+        return None
+    sol, rows, second = kept
+    if rows is not None:
+        sol = sol.copy()
+        sol.theta[:, rows, 1] = second
+    return sol
+
+
 def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnostics):
     """Return ``(toolpath, joints)`` refined so that the joint interpolation of every
     feed move stays within ``machine.motion`` tip (mm) and axis (deg) tolerances.
@@ -294,7 +309,7 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
     pending = moves_to_check(toolpath, joints, steps)  # (N,) moves still to evaluate
     parent = np.full(len(toolpath), np.inf)  # ratio of the move a piece was split from
     stuck = np.zeros(len(toolpath), dtype=bool)
-    solutions = None  # rotary solutions of the path as last solved (from the first split)
+    solutions = solved_solutions(joints)  # rotary solutions of the path as last solved
     for rounds_left in range(MAX_ROUNDS, -1, -1):
         moves = np.flatnonzero(pending)
         ratio = np.zeros(len(toolpath))

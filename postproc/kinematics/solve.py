@@ -137,6 +137,9 @@ def solve_joints(
         if geo.r == 2:
             singular = sol.singular.copy()
             if np.any(singular):
+                if solutions is None:  # kept for linearisation (it solves again, poses put in)
+                    meta["solved_rows"] = (sol, np.flatnonzero(singular),
+                                           theta[:, singular, 1].copy())
                 second = best_second_angle(
                     machine, axes[singular], np.zeros(int(singular.sum())), geo
                 )
@@ -164,6 +167,8 @@ def solve_joints(
             joints[:, idx] = values[:, j]
         reconfigure = choice.reconfigure
         meta.update(runs=choice.runs, branch=choice.branch)
+        if solutions is None:
+            meta.setdefault("solved_rows", (sol, None, None))
 
     joints = linear_joints(machine, positions, joints, length, in_place=True)
     _check_linear_limits(machine, joints, toolpath)
