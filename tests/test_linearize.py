@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
-from postproc.diagnostics import Diagnostics
+from postproc.diagnostics import Diagnostics, UserError
 from postproc.kinematics import linearize, solve_joints, tool_pose
 from postproc.kinematics.linearize import great_circle_angle, segment_distance, slerp
-from postproc.machine import load_machine
+from postproc.machine import list_machines, load_machine
 from postproc.parse import parse_text
 
 COARSE_5AXIS = """UNITS/MM
@@ -121,3 +123,71 @@ def test_linearize_reuses_the_first_solve_exactly(name):
     assert np.array_equal(kept[0].positions, again[0].positions)
     assert np.array_equal(kept[1].joints, again[1].joints)
     assert np.array_equal(kept[1].reconfigure, again[1].reconfigure)
+
+
+def _random_walk_cl(seed: int, rough: bool) -> str:
+    """A 5-axis CL text of 60 feed moves: tool axes that swing by up to ~25 deg per move
+    (linearisation must split) and a rapid in between; ``rough`` paths also pass close to
+    the vertical (singular on table machines) at times and turn faster."""
+    rng = np.random.default_rng(seed)
+    lines = ["UNITS/MM", "FEDRAT/1500,MMPM"]
+    tilt, turn = 0.3, 0.0
+    for i in range(60):
+        tilt = float(np.clip(tilt + rng.normal(0, 0.25 if rough else 0.05),
+                             0.0 if rough else 0.15, 0.7))
+        if rough and rng.random() < 0.1:
+            tilt = float(rng.uniform(0.0, 0.02))  # near the singular direction
+        turn += float(rng.normal(0, 0.5 if rough else 0.15))
+        k = (np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn), np.cos(tilt))
+        p = rng.uniform(-60, 60, 2)
+        if i == 30:
+            lines.append("RAPID")
+        lines.append(f"GOTO/{p[0]:.4f},{p[1]:.4f},{rng.uniform(-20, 20):.4f},"
+                     f"{k[0]:.9f},{k[1]:.9f},{k[2]:.9f}")
+    return "\n".join([*lines, "FINI", ""])
+
+
+@pytest.mark.parametrize("name", list_machines())
+def test_linearisation_rounds_solving_only_inserted_poses_equal_whole_solves(name, monkeypatch):
+    """Rounds that solve only the poses they put in, or only the stretches around them
+    (``kinematics/resolve.py``), give the whole path's solve bit for bit, on random
+    swinging paths on every bundled machine; both ways are taken on some rounds, and the
+    whole solve where neither can be exact."""
+    lin = importlib.import_module("postproc.kinematics.linearize")
+    machine = load_machine(name)
+    taken = {"inserted": 0, "stretches": 0}
+
+    def counted(fn, key):
+        def call(*args):
+            got = fn(*args)
+            taken[key] += got is not None
+            return got
+        return call
+
+    monkeypatch.setattr(lin, "inserted_joints", counted(lin.inserted_joints, "inserted"))
+    monkeypatch.setattr(lin, "stretch_joints", counted(lin.stretch_joints, "stretches"))
+    compared = 0
+    for seed in range(24):
+        diag = Diagnostics(quiet=True)
+        path = parse_text(_random_walk_cl(seed, rough=seed % 2 == 1), "walk.cls", diag=diag)
+        try:
+            joints = solve_joints(machine, path, diag=diag)
+        except UserError:
+            continue  # out of this machine's reach
+        monkeypatch.setattr(lin, "SOLVE_INSERTED_ONLY", True)
+        fast = linearize(machine, path, joints, diag=diag)
+        monkeypatch.setattr(lin, "SOLVE_INSERTED_ONLY", False)
+        joints.meta.pop("solved_rows", None)
+        whole = linearize(machine, path, joints, diag=diag)
+        assert len(fast[0]) == len(whole[0])
+        assert np.array_equal(fast[0].positions, whole[0].positions)
+        assert np.array_equal(fast[1].joints, whole[1].joints)
+        assert np.array_equal(fast[1].singular, whole[1].singular)
+        assert np.array_equal(fast[1].reconfigure, whole[1].reconfigure)
+        compared += 1
+    if machine.controller.output_mode != "tcp" and any(a.rotary for a in machine.axes):
+        assert compared and taken["inserted"]
+        # table machines pass the singular direction (tool axis along the table's
+        # first axis): their rough paths' rounds go through the stretches
+        if name in ("hermle-c42", "paper-sim", "xyzac-trt", "xyzbc-trt", "dmu-65-monoblock"):
+            assert taken["stretches"]

@@ -112,12 +112,15 @@ def _run_starts(raw: np.ndarray, step: np.ndarray, singular: np.ndarray) -> np.n
 
 
 def choose(
-    theta: np.ndarray, singular: np.ndarray, rules: list[AxisRule]
+    theta: np.ndarray, singular: np.ndarray, rules: list[AxisRule],
+    prev: np.ndarray | None = None,
 ) -> Choice:
     """Pick one continuous solution per pose.
 
     theta: (B, N, r) raw angles (rad) of every branch; at singular poses the first angle
     is ignored (held) and the second is the value to use there; singular: (N,) bool.
+    prev: (r,) rad, the unwrapped angles of the pose before the first (a stretch of a
+    longer path, solved again: the start rule is then least motion from ``prev``).
     """
     n_branch, n, r = theta.shape
     raw = np.ascontiguousarray(theta.transpose(0, 2, 1)).copy()  # (B, r, N)
@@ -126,12 +129,13 @@ def choose(
     starts = _run_starts(raw, step, singular)
     ends = np.append(starts[1:], n)
     tables = _run_tables(raw, step, starts, ends, rules)
-    if n_branch == 2 and starts.size > max(FAST_RUNS, n // FAST_POSES_PER_RUN):
+    if prev is None and n_branch == 2 and starts.size > max(FAST_RUNS, n // FAST_POSES_PER_RUN):
         fast = _choose_fast(raw, tables, singular, starts, ends, rules)
         if fast is not None:
             return fast
     runs = _Runs(starts.tolist(), ends.tolist(), singular[starts].tolist(), *tables)
-    picks = _pick(runs, rules, raw, n_branch, r)
+    picks = _pick(runs, rules, raw, n_branch, r, prev=None if prev is None else
+                  [float(v) for v in prev])
     starts = np.array(runs.starts)
     ends = np.append(starts[1:], n)
     lengths = ends - starts
@@ -327,15 +331,15 @@ class _NeedsSplit(Exception):
 
 
 def _pick(runs: _Runs, rules: list[AxisRule], raw: np.ndarray,
-          n_branch: int, r: int, allow_split: bool = True
+          n_branch: int, r: int, allow_split: bool = True, prev: list[float] | None = None
           ) -> list[tuple[int, list[float], bool]]:
-    """Scalar loop over runs: (branch, start values, reconfigure) per run."""
+    """Scalar loop over runs: (branch, start values, reconfigure) per run; ``prev``: the
+    angles before the first run (None: the start rule of a whole path)."""
     first = runs.first.tolist()
     mn = runs.rel_min.tolist()
     mx = runs.rel_max.tolist()
     last = runs.last_rel.tolist()
     picks: list[tuple[int, list[float], bool]] = []
-    prev: list[float] | None = None
     deferred: list[int] = []  # singular runs at the start, waiting for a defined angle
     i = 0
     while i < len(runs.starts):

@@ -20,6 +20,7 @@ import numpy as np
 
 from postproc.diagnostics import Diagnostics, Location
 from postproc.kinematics.records import JointPath
+from postproc.kinematics.resolve import inserted_joints, stretch_joints
 from postproc.parse.records import Arc, MoveKind, Toolpath
 
 SAMPLES = np.linspace(0.0, 1.0, 11)[1:-1]  # interior fractions where a move is checked
@@ -29,6 +30,7 @@ MIN_PIECE_MM = 1e-6  # ... and that is shorter than this in position ...
 MIN_PIECE_RAD = 1e-9  # ... and in tool axis is a jump of the joints: it will not converge
 MAX_ROUNDS = 12
 MAX_SPLIT = 64  # at most this many pieces for one move in one round
+SOLVE_INSERTED_ONLY = True  # rounds solve only the poses they put in, where that is exact
 
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -337,13 +339,24 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         pieces = np.where(split & (ratio > STUCK * parent), MAX_SPLIT, pieces)
         toolpath, new_index = subdivide(toolpath, pieces)
         owner = np.repeat(np.arange(pieces.size), pieces.astype(np.int64))
-        before = joints.joints
         solutions = refined_solutions(machine, toolpath, new_index, solutions)
-        joints = solve_joints(machine, toolpath, diag=quiet, tool_length=joints.tool_length,
-                              solutions=solutions.copy())
-        # the pieces, and every old move whose joints the new solve changed (inserted
-        # poses move run boundaries, and with them the branch or the bridged held angle)
-        moved = changed_poses(machine, before, joints.joints[new_index])
+        resolved = None
+        if SOLVE_INSERTED_ONLY:  # what the whole solve gives, solving only what can change
+            resolved = inserted_joints(machine, toolpath, joints, new_index, solutions)
+            if resolved is not None:  # every old pose as it was
+                joints, moved = resolved, np.zeros(new_index.size, dtype=bool)
+            else:
+                resolved = stretch_joints(machine, toolpath, joints, new_index, solutions)
+                if resolved is not None:  # old poses of the stretches may have moved
+                    before, joints = joints.joints, resolved
+                    moved = changed_poses(machine, before, joints.joints[new_index])
+        if resolved is None:
+            before = joints.joints
+            joints = solve_joints(machine, toolpath, diag=quiet,
+                                  tool_length=joints.tool_length, solutions=solutions.copy())
+            # the pieces, and every old move whose joints the new solve changed (inserted
+            # poses move run boundaries, and with them the branch or the bridged held angle)
+            moved = changed_poses(machine, before, joints.joints[new_index])
         again = np.zeros(len(toolpath), dtype=bool)
         again[new_index] = moved
         again[new_index[1:]] |= moved[:-1] & (pieces[1:] == 1)

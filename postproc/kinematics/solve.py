@@ -93,12 +93,15 @@ def solve_joints(
     diag: Diagnostics | None = None,
     tool_length: float | None = None,
     solutions: RotarySolutions | None = None,
+    prev: np.ndarray | None = None,
 ) -> JointPath:
     """Joint values (mm, rad) for every pose of ``toolpath`` (positions (N, 3) mm and unit
     tool axes (N, 3), workpiece frame).
 
     Raises ``UserError`` at the CL line of the first pose the machine cannot reach: a tool
     axis it cannot orient to, or a pose no solution reaches inside the axis limits.
+    ``prev`` (r,) rad: the unwrapped rotary angles before the first pose, when the path
+    is a stretch of a longer one (``kinematics/resolve.py``).
     """
     length = machine.tool_length if tool_length is None else float(tool_length)
     if diag is not None:
@@ -146,7 +149,7 @@ def solve_joints(
                 theta[:, singular, 1] = _onto_limits(second, rules[1], slack)
         try:
             _first_pose_out_of_limits(theta, singular, rules)
-            choice = choose(theta, singular, rules)
+            choice = choose(theta, singular, rules, prev)
         except LimitViolation as err:
             ax = machine.axes[geo.rotary[err.axis]]
             lo, hi = ax.limits_internal
@@ -172,6 +175,9 @@ def solve_joints(
 
     joints = linear_joints(machine, positions, joints, length, in_place=True)
     _check_linear_limits(machine, joints, toolpath)
+    if any(machine.axes[idx].modulo for idx in geo.rotary):
+        # the whole turns a modulo axis leaves (linearisation's rounds start from them)
+        meta["unwrapped"] = joints[:, list(geo.rotary)].copy()
     for idx in geo.rotary:
         ax = machine.axes[idx]
         if ax.modulo:
