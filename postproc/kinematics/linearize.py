@@ -346,10 +346,10 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
             if resolved is not None:  # every old pose as it was
                 joints, moved = resolved, np.zeros(new_index.size, dtype=bool)
             else:
-                resolved = stretch_joints(machine, toolpath, joints, new_index, solutions)
-                if resolved is not None:  # old poses of the stretches may have moved
-                    before, joints = joints.joints, resolved
-                    moved = changed_poses(machine, before, joints.joints[new_index])
+                stretched = stretch_joints(machine, toolpath, joints, new_index, solutions)
+                if stretched is not None:  # old poses of the stretches may have moved
+                    joints, moved = stretched
+                    resolved = joints
         if resolved is None:
             before = joints.joints
             joints = solve_joints(machine, toolpath, diag=quiet,

@@ -202,7 +202,7 @@ def _stretches(singular: np.ndarray, owners: np.ndarray) -> list[tuple[int, int]
 
 
 def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
-                   solutions) -> JointPath | None:
+                   solutions) -> tuple[JointPath, np.ndarray] | None:
     """``solve_joints`` of the refined ``toolpath`` (as :func:`inserted_joints`) by
     solving again only stretches around the moves that got poses, each unwrapped from the
     old pose before it (``solve_joints(prev=...)``), and keeping every other old pose.
@@ -212,7 +212,10 @@ def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
     the limits of the run it ends in. So where a stretch's first old pose and its last
     MARGIN old poses come out bit for bit as before (the same branch and turns there) and
     it has no reconfiguration, the whole solve gives its values and leaves the rest of the
-    path as it was. Anywhere else: None."""
+    path as it was. Returns the JointPath and, per old pose (N,), whether its joints
+    changed (``linearize.changed_poses``, looked at inside the stretches only). Anywhere
+    else: None."""
+    from postproc.kinematics.linearize import changed_poses
     from postproc.diagnostics import UserError
     from postproc.kinematics.solve import solve_joints
 
@@ -267,8 +270,10 @@ def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
         if cont is not None:
             cont[lo:hi] = got.meta["unwrapped"]
     done = np.zeros(m_total, dtype=bool)
+    moved = np.zeros(len(joints), dtype=bool)
     for a, b in stretches:
         done[int(new_index[a]):int(new_index[b]) + 1] = True
+        moved[a:b + 1] = changed_poses(machine, joints.joints[a:b + 1], q[new_index[a:b + 1]])
     if not done[ins].all():
         return None
     meta = {key: value for key, value in joints.meta.items() if key != "solved_rows"}
@@ -276,7 +281,7 @@ def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
     if cont is not None:
         meta["unwrapped"] = cont
     return JointPath(q, joints.letters, joints.rotary, singular, reconfigure,
-                     joints.tool_length, meta)
+                     joints.tool_length, meta), moved
 
 
 def _sub_path(toolpath, lo: int, hi: int):
