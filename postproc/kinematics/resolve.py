@@ -215,8 +215,8 @@ def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
     path as it was. Returns the JointPath and, per old pose (N,), whether its joints
     changed (``linearize.changed_poses``, looked at inside the stretches only). Anywhere
     else: None."""
-    from postproc.kinematics.linearize import changed_poses
     from postproc.diagnostics import UserError
+    from postproc.kinematics.linearize import changed_poses
     from postproc.kinematics.solve import solve_joints
 
     geo = rotary_geometry(machine)
