@@ -14,6 +14,7 @@ from typing import Any
 import typer
 
 from postproc.diagnostics import Location, UserError
+from postproc.pipeline import BYTES_PER_POSE
 
 
 def user_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -30,6 +31,12 @@ def user_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             name = getattr(err, "filename", None) or ""
             print(f"{name}: error: {err.strerror or err}", file=sys.stderr)
             raise typer.Exit(2) from None
+        except MemoryError:
+            print("error: out of memory: a run holds the whole toolpath in memory (about "
+                  f"{BYTES_PER_POSE // 1000} kB per CL point at its peak); split the CL "
+                  "file (at a tool change) or run it on a machine with more memory; no "
+                  "program written", file=sys.stderr)
+            raise typer.Exit(3) from None
 
     return wrapper
 

@@ -15,6 +15,10 @@ PROGRAM_SUFFIX = {"heidenhain": ".h", "sinumerik": ".mpf", "fanuc": ".nc", "linu
 # Names of the stages, in order, as they appear in RunResult.seconds.
 STAGES = ("parse", "kinematics", "compensate", "emit")
 
+# Peak memory of a run per CL point (pose), bytes: 0.9-1.3 kB measured at 0.2-1 M poses
+# with and without a map (docs/performance.md, third session); the run holds every pose.
+BYTES_PER_POSE = 1_100
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -100,6 +104,7 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
         toolpath = parse_text(text, str(cl_path), **read_opts)
     toolpath = with_default_tool(toolpath, options.tool)
     check_toolpath(toolpath, machine)
+    warn_memory(len(toolpath), toolpath.source, diag)
     parsed = toolpath
     stage("kinematics")
     table = read_tool_table(options.tools) if options.tools is not None else None
@@ -154,3 +159,31 @@ def with_default_tool(toolpath, tool: int | None):
         return toolpath
     line = int(toolpath.lines[0]) if len(toolpath) else 1
     return replace(toolpath, events=(ToolChange(0, line, int(tool)), *toolpath.events))
+
+
+def memory_available() -> int | None:
+    """Bytes of memory the system can give now (Linux ``MemAvailable``), or None."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def warn_memory(poses: int, source: str, diag: Diagnostics) -> None:
+    """Warn before the long stages when a run of ``poses`` CL points will likely need
+    more memory at its peak than the system has available now (BYTES_PER_POSE)."""
+    from postproc.diagnostics import Location
+
+    need = poses * BYTES_PER_POSE
+    if need < 256 << 20:  # small runs: not worth a look
+        return
+    available = memory_available()
+    if available is not None and need > available:
+        diag.warn(f"this CL file has {poses:,} points: posting it needs about "
+                  f"{need / 1e9:.1f} GB of memory at the peak and {available / 1e9:.1f} GB "
+                  "is available now, so it may run out; split the file at a tool change "
+                  "if it does", Location(source))

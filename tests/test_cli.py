@@ -91,3 +91,47 @@ def test_batch_converts_what_it_can_and_reports_the_rest(tmp_path: Path):
     assert res.stderr.strip().splitlines()[-1].endswith(": 2 ok, 2 failed")
     single = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "xyzac-trt", "-q")
     assert (out / "pocket-3axis.ngc").read_text() == single.stdout
+
+
+def test_running_out_of_memory_is_reported_without_a_traceback(tmp_path: Path):
+    """A MemoryError in a stage (a CL file too large for this machine's memory) ends the
+    run with a plain message, a non-zero exit code and no program file."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "part.h"
+    script = (
+        "import sys\n"
+        "import postproc.pipeline as pipeline\n"
+        "def boom(*args, **kwargs):\n"
+        "    raise MemoryError\n"
+        "pipeline.post_process_full = boom\n"
+        "from postproc.cli import main\n"
+        f"sys.argv = ['postproc', 'run', {str(SAMPLES / 'impeller-5axis.cls')!r},"
+        f" '--machine', 'hermle-c42', '-o', {str(out)!r}]\n"
+        "main()\n")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 3, res.stderr
+    assert "Traceback" not in res.stderr
+    assert res.stderr.startswith("error: out of memory: a run holds the whole toolpath")
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_run_too_large_for_the_memory_available_is_warned_of(monkeypatch):
+    from postproc import pipeline
+    from postproc.diagnostics import Diagnostics
+
+    diag = Diagnostics(quiet=True)
+    monkeypatch.setattr(pipeline, "memory_available", lambda: 4 << 30)
+    pipeline.warn_memory(10_000_000, "big.cls", diag)
+    assert diag.messages == [
+        "big.cls: warning: this CL file has 10,000,000 points: posting it needs about "
+        "11.0 GB of memory at the peak and 4.3 GB is available now, so it may run out; "
+        "split the file at a tool change if it does"]
+    quiet = Diagnostics(quiet=True)
+    pipeline.warn_memory(2_000_000, "fits.cls", quiet)  # 2.2 GB of 4.3
+    monkeypatch.setattr(pipeline, "memory_available", lambda: None)  # not Linux
+    pipeline.warn_memory(10_000_000, "unknown.cls", quiet)
+    pipeline.warn_memory(1_000, "small.cls", quiet)
+    assert quiet.messages == []
