@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc.diagnostics import Diagnostics, UserError
-from postproc.emit.numfmt import BlockMatrix, fixed_point, format_fixed
+from postproc.emit.numfmt import BlockMatrix, fixed_point, fixed_point_scalar, format_fixed
 
 values = st.floats(min_value=-99999.0, max_value=99999.0, allow_nan=False)
 
@@ -46,6 +46,25 @@ def test_number_column_matches_reference(column, decimals, sign, strip, point):
     for line, v in zip(lines, column, strict=True):
         assert line == "X" + reference(v, decimals, sign=sign, strip=strip, point=point)
         assert format_fixed(v, decimals, sign=sign, strip_zeros=strip, point=point) == line[1:]
+
+
+@settings(max_examples=300, deadline=None)
+@given(value=st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.integers(-10**7, 10**7).map(lambda i: i / 2000.0),  # exact ties at 3 decimals
+    st.sampled_from([0.0, -0.0, 1.8145, -1.8145, 0.0045, -0.0005, 1e12, -1e12, 5e-324])),
+    decimals=st.integers(0, 6))
+def test_one_number_is_fixed_as_a_column_is(value, decimals):
+    """``fixed_point_scalar`` (the one-number path of events and transitions) gives the
+    vectorized ``fixed_point`` exactly, and refuses what it refuses."""
+    try:
+        expected = int(fixed_point(np.array([value]), decimals)[0])
+    except ValueError:
+        with pytest.raises(ValueError):
+            fixed_point_scalar(value, decimals)
+        return
+    assert fixed_point_scalar(value, decimals) == expected
+    assert fixed_point_scalar(np.float64(value), decimals) == expected
 
 
 def test_rounding_rule_and_negative_zero():

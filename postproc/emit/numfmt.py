@@ -17,6 +17,8 @@ written without a sign (never ``-0.000``); a forced sign writes ``+0.000``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _LUT3 = np.array([list(f"{i:03d}".encode()) for i in range(1000)], dtype=np.uint8)  # (1000, 3)
@@ -36,11 +38,24 @@ def fixed_point(values: np.ndarray, decimals: int) -> np.ndarray:
     return rounded.astype(np.int64)
 
 
+def fixed_point_scalar(value: float, decimals: int) -> int:
+    """:func:`fixed_point` of one number in Python floats (the same IEEE operations: a
+    product, round half to even, ties moved away from zero), without numpy's per-call
+    cost; ``tests/test_numfmt.py`` compares the two."""
+    scaled = float(value) * (10.0**decimals)
+    if not abs(scaled) < _MAX_FIXED:
+        raise ValueError("value not finite or too large to format")
+    rounded = float(round(scaled))
+    if abs(scaled - rounded) == 0.5:
+        rounded = scaled + math.copysign(0.5, scaled)
+    return int(rounded)
+
+
 def format_fixed(value: float, decimals: int, *, sign: bool = False,
                  strip_zeros: bool = False, point: bool = False) -> str:
     """One number with the same rule as the vectorized formatter (for the few words
     written outside the motion table: cycle parameters, dwell times, work planes)."""
-    v = int(fixed_point(np.array([value]), decimals)[0])
+    v = fixed_point_scalar(value, decimals)
     digits = f"{abs(v):0{decimals + 1}d}"
     whole, frac = digits[: len(digits) - decimals], digits[len(digits) - decimals :]
     if strip_zeros:
