@@ -15,8 +15,9 @@ change nothing of that when
   (no singular stretch to bridge, no crossing of the branches there);
 - no inserted pose is singular, unreachable or a crossing with its neighbours (the rule
   of ``_run_starts``), so no run starts inside the move;
-- every inserted value is inside the rotary and linear limits (the run's range then
-  stays inside them, and the limit decisions of its run are the same);
+- every inserted value is inside the rotary limits by LIMIT_MARGIN, and inside the
+  linear ones (the run's range then stays inside them, and the limit decisions of its
+  run are the same);
 - the path had no reconfiguration (a cut run depends on every value of the run).
 
 A rotary axis reduced modulo a turn keeps its whole turns in ``meta["unwrapped"]``
@@ -41,6 +42,9 @@ from postproc.kinematics.records import JointPath
 from postproc.kinematics.solve import _rules
 
 MAX_STEP = math.pi / 2  # rad: larger steps between neighbours leave the turns in doubt
+# rad: a value this close to a rotary limit could be judged either side of it by the
+# whole solve's unwrapping (cumulative sums from another start): solve it all then
+LIMIT_MARGIN = 1e-9
 
 
 def _crossed(raw: np.ndarray, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
@@ -124,9 +128,8 @@ def inserted_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
     if np.abs(end_step).max() > MAX_STEP or not np.allclose(
             values[:, last] + end_step, end_raw, rtol=0.0, atol=1e-9):
         return None
-    for j, rule in enumerate(_rules(machine, geo.rotary)):
-        if values[j].min() < rule.lo or values[j].max() > rule.hi:
-            return None
+    if _near_limits(machine, geo, values):
+        return None
     q_new = np.zeros((ins.size, machine.k))
     for j, idx in enumerate(rot):
         q_new[:, idx] = values[j]
@@ -143,6 +146,16 @@ def inserted_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
             lo = ax.limits_internal[0] if ax.limits is not None else 0.0
             q_new[:, idx] = lo + np.mod(q_new[:, idx] - lo, TWO_PI)
     return _placed(joints, m_total, new_index, ins, q_new, b, values.T)
+
+
+def _near_limits(machine, geo, values: np.ndarray) -> bool:
+    """Whether any rotary value (r, P), rad, unwrapped, is outside or within LIMIT_MARGIN
+    of its axis limits."""
+    for j, rule in enumerate(_rules(machine, geo.rotary)):
+        if values[j].size and (values[j].min() < rule.lo + LIMIT_MARGIN
+                               or values[j].max() > rule.hi - LIMIT_MARGIN):
+            return True
+    return False
 
 
 def _placed(joints: JointPath, size: int, new_index: np.ndarray, ins: np.ndarray,
@@ -259,6 +272,9 @@ def stretch_joints(machine, toolpath, joints: JointPath, new_index: np.ndarray,
         except UserError:
             return None  # the whole solve reports it where it is
         if got.reconfigure.any():
+            return None
+        rotary = got.meta["unwrapped"] if unwrapped is not None else got.joints[:, rot]
+        if _near_limits(machine, geo, rotary.T):
             return None
         ends = [a, *range(max(a, b - MARGIN + 1), b + 1)] if b < len(joints) - 1 else [a]
         for e in ends:
