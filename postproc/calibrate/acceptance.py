@@ -100,12 +100,13 @@ class Outcome:
 
 def run_machine(name: str, seed: int = 0, components: bool = True,
                 samples: bool = True, samples_dir: Path | None = None,
-                base_tables: bool = False, setups=None, max_touches: int | None = None
-                ) -> Outcome:
+                base_tables: bool = False, setups=None, max_touches: int | None = None,
+                repeatability: float = 1e-3) -> Outcome:
     """One simulated calibration. ``base_tables``: fit with the truth's component tables
     as measured by a laser / ballbar (``measured_map``: plus instrument noise) as the
     base map, the route to a full map. ``setups``: ((raise mm, extra probe length mm),
-    ...), default ``SETUPS`` of the machine (else one)."""
+    ...), default ``SETUPS`` of the machine (else one). ``repeatability``: the probe's
+    (1 sigma, mm; 0 gives what the design sees without noise)."""
     from postproc.calibrate.geometry import table_up
     from postproc.machine import load_machine
 
@@ -122,7 +123,7 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
     for s, (plan, probe) in enumerate(zip(plans, probes, strict=True)):
         text = probing_program(plan, dialect).text
         setup = TrueSetup(truth, probe.sphere + SPHERE_OFFSET,
-                          probe.rho + STYLUS_ERROR / 2.0, 1e-3, seed + 1000 * s)
+                          probe.rho + STYLUS_ERROR / 2.0, repeatability, seed + 1000 * s)
         run = run_program(machine, text, dialect, setup, probe.probe_length)
         result = format_results(dialect, machine, run.touches, run.rotary_words)
         texts.append(text)
@@ -137,7 +138,7 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
         base = ErrorMap(truth.machine, "<measured tables>", truth.names, {}, meas.tables,
                         truth.method, {})
     ident = identify(machine, touches, probe_length=[p.probe_length for p in probes],
-                     base=base)
+                     base=base, repeatability=max(repeatability, 1e-4))
     expect = absorbed_truth(ident, truth)
     z = np.abs(ident.values - expect) / ident.uncertainty
     ang = np.array([n.angular for n in ident.names])
@@ -152,6 +153,17 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
                    texts[0], results[0], texts, len(plans))
 
 
+def sample_joints(machine, cl_path: Path):
+    """(toolpath, JointPath) of a sample on the nominal machine."""
+    from postproc.diagnostics import Diagnostics
+    from postproc.kinematics import solve_joints
+    from postproc.parse import read_toolpath
+
+    diag = Diagnostics(quiet=True)
+    toolpath = read_toolpath(cl_path, diag=diag)
+    return toolpath, solve_joints(machine, toolpath, diag=diag)
+
+
 def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Path
                      ) -> tuple[float, float, float, float]:
     """RMS tool-tip error (um) of the true machine on the sample's poses: with the
@@ -160,13 +172,8 @@ def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Pa
     by probing the part removes): (before, after, before datum set, after datum set)."""
     from postproc.compensate.compensate import compensate_joints
     from postproc.compensate.model import actual_tool_pose
-    from postproc.diagnostics import Diagnostics
-    from postproc.kinematics import solve_joints
-    from postproc.parse import read_toolpath
 
-    diag = Diagnostics(quiet=True)
-    toolpath = read_toolpath(cl_path, diag=diag)
-    joints = solve_joints(machine, toolpath, diag=diag)
+    toolpath, joints = sample_joints(machine, cl_path)
     target = np.asarray(toolpath.positions, float)
     p0, _ = actual_tool_pose(machine, truth, joints.joints, joints.tool_length)
     comp, _ = compensate_joints(machine, identified, toolpath, joints)
@@ -177,6 +184,21 @@ def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Pa
         return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
 
     return rms(e0), rms(e1), rms(e0 - e0.mean(axis=0)), rms(e1 - e1.mean(axis=0))
+
+
+def oracle_reduction(machine, truth: ErrorMap, cl_path: Path) -> tuple[float, float]:
+    """RMS reduction (fraction) on the sample with the best location-only map for it
+    (oracle.py): as measured (the oracle fitted as measured) and with the work offset set
+    (the oracle fitted with a free translation); both checked by compensating."""
+    from postproc.calibrate.oracle import oracle_map
+
+    _, joints = sample_joints(machine, cl_path)
+    out = []
+    for datum in (False, True):
+        omap = oracle_map(machine, truth, [joints.joints], [joints.tool_length], datum)
+        b, a, bd, ad = compensation_rms(machine, truth, omap, cl_path)
+        out.append(1.0 - (ad / bd if datum else a / b))
+    return out[0], out[1]
 
 
 def location_only(emap: ErrorMap) -> ErrorMap:
@@ -205,12 +227,14 @@ def main(argv: list[str] | None = None) -> None:
             for s, (b, a, bd, ad) in o.rms.items():
                 text = (f"{s.split('-')[0]} {b:.1f} -> {a:.2f} ({100 * (1 - a / b):.1f}%;"
                         f" datum set {bd:.1f} -> {ad:.2f}, {100 * (1 - ad / bd):.1f}%)")
-                if comp and not base:  # the best a location-only map can do: the truth
+                if comp and not base:  # the best a location-only map can do
                     folder = bundled_samples()
                     m = load_machine(name)
                     truth = truth_map(m, args.seed, True)
                     _, c, _, cd = compensation_rms(m, truth, location_only(truth), folder / s)
-                    text += (f" [true constants: {100 * (1 - c / b):.1f}%, datum set"
+                    oa, od = oracle_reduction(m, truth, folder / s)
+                    text += (f" [oracle: {100 * oa:.1f}%, datum set {100 * od:.1f}%;"
+                             f" true constants: {100 * (1 - c / b):.1f}%, datum set"
                              f" {100 * (1 - cd / bd):.1f}%]")
                 parts.append(text)
             label = "raw+tables" if base else "raw" if comp else "loc-only"
