@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc.calibrate.acceptance import absorbed_truth, sphere_site, truth_map
-from postproc.calibrate.design import default_probe, make_plan
+from postproc.calibrate.design import default_probe, make_plan, make_plans
 from postproc.calibrate.geometry import rotary_index
 from postproc.calibrate.identify import Touches, fit_sphere, group_positions, identify
 from postproc.calibrate.program import (
@@ -435,7 +435,10 @@ def test_rs274_accepts_the_probing_program(tmp_path, name, motion):
     """LinuxCNC's interpreter runs the whole probing program of the default design: the
     planner's transitions, one STRAIGHT_PROBE per touch, the probe log opened."""
     m = _variant(name, **motion)
-    plan = make_plan(m, default_probe(m, sphere_site(m), 25.0, 3.0))
+    # the default design as plan makes it: positions the dialect's transitions make
+    # unsafe are dropped and the design is made again (design.make_plans)
+    plan = make_plans(m, [default_probe(m, sphere_site(m), 25.0, 3.0)],
+                      dialect=m.controller.dialect)[0]
     prog = probing_program(plan)
     assert prog.violations == []
     code, canon, err = run_rs274(prog.text, tmp_path)
@@ -443,3 +446,49 @@ def test_rs274_accepts_the_probing_program(tmp_path, name, motion):
     assert canon.count("STRAIGHT_PROBE") == plan.touch_count
     assert 'COMMENT("PROBEOPEN calib_result.txt")' in canon
     assert canon.count("USE_TOOL_LENGTH_OFFSET") >= 2 * plan.rotary.shape[0]
+
+
+def test_cli_plan_positions_and_check_per_setup(tmp_path):
+    """Two setups (two probe lengths on dmu-65-monoblock) with --positions per setup: a
+    program each; check takes both result files, a sphere centre each. With the true map
+    the predicted centres agree with the measured ones to the probe noise; the nominal
+    machine is off by the location errors."""
+    m = load_machine("dmu-65-monoblock")
+    site = sphere_site(m)
+    sphere = ",".join(f"{v:g}" for v in site)
+    truth = tmp_path / "truth.csv"
+    from postproc.compensate.mapfile import format_error_map
+
+    truth.write_text(format_error_map(truth_map(m, 2, False), m))
+    common = ["--machine", "dmu-65-monoblock"]
+    geometry = ["--sphere-diameter", "25", "--stylus-diameter", "3"]
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *geometry,
+                "--probe-length", "150", "--probe-length", "300",
+                "--positions", "0,0;45,90;45,-90", "--positions", "0,0;30,180",
+                "-o", str(tmp_path / "check.mpf"))
+    assert r.returncode == 0, r.stderr
+    for name, positions in (("check.mpf", 3), ("check-2.mpf", 2)):
+        assert (tmp_path / name).read_text().count("MEAS=1") == 5 * positions
+    files = []
+    for s, (name, length) in enumerate((("check.mpf", "150"), ("check-2.mpf", "300"))):
+        out = tmp_path / f"r{s}.txt"
+        r = run_cli("calibrate", "simulate", str(tmp_path / name), *common, "--truth",
+                    str(truth), "--sphere", sphere, *geometry, "--probe-length", length,
+                    "--seed", str(s), "-o", str(out))
+        assert r.returncode == 0, r.stderr
+        files.append(str(out))
+    r = run_cli("calibrate", "check", *files, *common, "--errors", str(truth),
+                "--probe-length", "150", "--probe-length", "300")
+    assert r.returncode == 0, r.stderr
+    assert "setup 1 (r0.txt): 3 positions" in r.stdout
+    assert "setup 2 (r1.txt): 2 positions" in r.stdout
+    assert re.search(r"^\s+2\.2\s+B30\.000 C180\.000", r.stdout, re.M)  # setup 2, 2nd
+    last = r.stdout.strip().splitlines()[-1]
+    with_map, nominal = (float(last.split("RMS ")[1].split()[0]),
+                         float(last.split("RMS ")[2].split()[0]))
+    assert with_map < 2.0 and nominal > 10.0, last
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *geometry,
+                "--probe-length", "150", "--probe-length", "300",
+                "--positions", "0,0;45,90", "-o", str(tmp_path / "x.mpf"))
+    assert r.returncode == 2 and "1 --positions for 2 setups" in r.stderr
+    assert "Traceback" not in r.stderr

@@ -42,10 +42,11 @@ SPHERE_OFFSET = np.array([0.03, -0.02, 0.04])  # mm, true minus nominal sphere c
 # separate the spindle squareness (A0S, B0S) from the head's offsets, nor grob-g550's XY
 # squareness C0Y from the A head's tilt C0A: a second, 150 mm longer probe separates the
 # first, the sphere raised by 150 mm the second (docs/calibration.md). The design spends
-# 60 touches per setup.
+# MAX_TOUCHES in all setups together (the issue's budget).
 SETUPS = {"dmu-65-monoblock": ((0.0, 0.0), (0.0, 150.0)),
           "grob-g550": ((0.0, 0.0), (0.0, 150.0), (150.0, 0.0))}
 ONE_SETUP = ((0.0, 0.0),)
+MAX_TOUCHES = 60
 
 
 def sphere_site(machine) -> np.ndarray:
@@ -117,7 +118,8 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
     probes = [default_probe(machine, sphere_site(machine) + rise * up, SPHERE_DIAMETER,
                             STYLUS_DIAMETER, probe_length=machine.tool_length + extra)
               for rise, extra in setups]
-    plans = make_plans(machine, probes, max_touches=max_touches or 60, dialect=dialect)
+    plans = make_plans(machine, probes, max_touches=max_touches or MAX_TOUCHES,
+                       dialect=dialect)
     truth = truth_map(machine, seed, components)
     texts, results, touches, violations = [], [], [], []
     for s, (plan, probe) in enumerate(zip(plans, probes, strict=True)):
@@ -214,15 +216,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--one-setup", action="store_true",
                     help="one sphere position and probe length on every machine")
+    ap.add_argument("--max-touches", type=int, default=MAX_TOUCHES,
+                    help="touch budget of each machine's design, all setups together")
+    ap.add_argument("--loc-only", action="store_true",
+                    help="only the location-only truth (no raw rows)")
     args = ap.parse_args(argv)
     head = (f"{'machine':17s} {'truth':10s} {'touches':>7s} {'cond':>6s} {'max|z|':>7s}"
             f" {'u max um':>8s} {'u max urad':>10s}  RMS tool-tip error before -> after"
             " compensation, um (reduction)")
     print(head)
     for name in args.machines:
-        for comp, base in ((False, False), (True, False), (True, True)):
+        truths = ((False, False),) if args.loc_only else (
+            (False, False), (True, False), (True, True))
+        for comp, base in truths:
             o = run_machine(name, args.seed, comp, base_tables=base,
-                            setups=ONE_SETUP if args.one_setup else None)
+                            setups=ONE_SETUP if args.one_setup else None,
+                            max_touches=args.max_touches)
             parts = []
             for s, (b, a, bd, ad) in o.rms.items():
                 text = (f"{s.split('-')[0]} {b:.1f} -> {a:.2f} ({100 * (1 - a / b):.1f}%;"

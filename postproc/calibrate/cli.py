@@ -114,12 +114,12 @@ def plan_cmd(
     sphere_diameter: Annotated[float, Opt(help="sphere diameter, mm")],
     stylus_diameter: Annotated[float, Opt(help="stylus ball diameter, mm")],
     output: OutputOpt = None,
-    positions: Annotated[str | None, Opt(
+    positions: Annotated[list[str] | None, Opt(
         help="rotary positions 'a1,b1;a2,b2;...' in degrees (rotary axes in profile order);"
-        " default: the D-optimal design")] = None,
+        " repeat for each setup; default: the design")] = None,
     touches: Annotated[int, Opt(help="touches per position (>= 5)")] = 5,
-    max_touches: Annotated[int, Opt(help="touch budget of the default design, per"
-                                    " setup")] = 60,
+    max_touches: Annotated[int, Opt(help="touch budget of the default design, all"
+                                    " setups together")] = 60,
     probe_length: Annotated[list[float] | None, Opt(
         help="probe length to the stylus-ball centre, mm (machines with a tool-side rotary"
         " axis); default: the profile's tool_length; repeat for a setup per probe"
@@ -154,16 +154,16 @@ def plan_cmd(
                         " give one of each per setup, or one for all")
     spheres = spheres * (S // len(spheres))
     lengths = lengths * (S // len(lengths))
-    if S > 1 and positions is not None:
-        raise UserError("--positions: with one setup only (one --sphere, one"
-                        " --probe-length)")
+    if positions is not None and len(positions) != S:
+        raise UserError(f"{len(positions)} --positions for {S} setups: give one per setup"
+                        " (per --sphere / --probe-length), in their order")
     if S > 1 and output is None:
         raise UserError("several setups: give -o; the programs are written as NAME,"
                         " NAME-2, ...")
     probes = [default_probe(m, c, sphere_diameter, stylus_diameter, length,
                             None if up is None else _vector(up, "--up"), touches=touches)
               for c, length in zip(spheres, lengths, strict=True)]
-    pos = None if positions is None else [_positions(positions, m)]
+    pos = None if positions is None else [_positions(p, m) for p in positions]
     dialect = m.controller.dialect
     plans = make_plans(m, probes, pos, max_touches, dialect=dialect)
     if dialect == "fanuc" and not 1 <= program_number <= 8000 - S:
@@ -286,15 +286,19 @@ def fit_report(m, ident, lines=None) -> str:
 @calibrate_app.command("check")
 @user_errors
 def check_cmd(
-    results: Annotated[Path, typer.Argument(help="result file of an independent check"
-                                            " measurement")],
+    results: Annotated[list[Path], typer.Argument(help="result file(s) of an independent"
+                                                  " check measurement: one per setup")],
     machine: MachineOpt,
     errors: Annotated[Path, Opt("--errors", help="the identified error map")],
     fmt: FormatOpt = "auto",
-    probe_length: ProbeLengthOpt = None,
+    probe_length: Annotated[list[float] | None, Opt(
+        help="probe length to the stylus-ball centre, mm (machines with a tool-side rotary"
+        " axis); default: the profile's tool_length; one per result file, or one for"
+        " all")] = None,
 ) -> None:
     """Predicted vs measured sphere centres of a check measurement, with the map and
-    with the nominal machine."""
+    with the nominal machine. Several result files (setups) each get their own sphere
+    centre."""
     from postproc.calibrate.geometry import rotary_index
     from postproc.calibrate.identify import check
     from postproc.calibrate.results import read_results
@@ -302,18 +306,27 @@ def check_cmd(
     from postproc.machine import load_machine
 
     m = load_machine(machine)
-    touches = read_results(results, m, fmt)
-    res = check(m, touches, load_error_map(errors, m), probe_length)
+    sets = [read_results(r, m, fmt) for r in results]
+    lengths = None if not probe_length else (
+        probe_length[0] if len(probe_length) == 1 else list(probe_length))
+    res = check(m, sets, load_error_map(errors, m), lengths)
     letters = [m.axes[j].letter for j in rotary_index(m)]
     dev = np.linalg.norm(res.deviation, axis=1) * 1e3
     nom = np.linalg.norm(res.nominal_deviation, axis=1) * 1e3
-    print(f"check: {len(dev)} positions; sphere centre {res.centre[0]:.4f}"
-          f" {res.centre[1]:.4f} {res.centre[2]:.4f} mm")
+    S = len(sets)
+    for s, c in enumerate(res.centres):
+        what = "" if S == 1 else f" setup {s + 1} ({results[s].name}):"
+        count = int(np.sum(res.spheres.setup == s))
+        print(f"check:{what} {count} positions; sphere centre {c[0]:.4f} {c[1]:.4f}"
+              f" {c[2]:.4f} mm")
     print("position  rotary                 |predicted - measured| um   (nominal model)")
     for p in range(len(dev)):
         rot = " ".join(f"{c}{math.degrees(v):.3f}" for c, v in
                        zip(letters, res.spheres.rotary[p], strict=True))
-        print(f"  {p + 1:2d}     {rot:22s} {dev[p]:8.2f}          ({nom[p]:.2f})")
+        first = int(np.argmax(res.spheres.setup == res.spheres.setup[p]))
+        label = (f"{p + 1:2d}" if S == 1 else
+                 f"{res.spheres.setup[p] + 1}.{p - first + 1:<2d}")
+        print(f"  {label}     {rot:22s} {dev[p]:8.2f}          ({nom[p]:.2f})")
     print(f"RMS {np.sqrt(np.mean(dev ** 2)):.2f} um, max {dev.max():.2f} um with the map;"
           f" nominal machine: RMS {np.sqrt(np.mean(nom ** 2)):.2f} um, max {nom.max():.2f} um")
 

@@ -33,12 +33,11 @@ from postproc.calibrate.geometry import (
 )
 from postproc.calibrate.identify import (
     LEVER_MM,
-    _whitening,
     candidate_names,
     centre_jacobian,
     column_scale,
-    fit_sphere,
     observability,
+    touch_rows,
 )
 from postproc.compensate.errormap import empty_map
 from postproc.diagnostics import UserError
@@ -164,25 +163,15 @@ def candidate_positions(machine) -> np.ndarray:
     return np.radians(np.stack([g.ravel() for g in mesh], axis=1))
 
 
-def _information_blocks(machine, probe: ProbeSetup, rotary: np.ndarray, normals):
-    """Jacobian (3P, n+3) of every candidate and whitening (3P, 3P) of its touches."""
+def _information_rows(machine, probe: ProbeSetup, rotary: np.ndarray, normals,
+                      s: int = 0, S: int = 1) -> np.ndarray:
+    """(P, m, n + 4S) the touch rows (identify.touch_rows) of every candidate position
+    of setup ``s``: d touch residual / d (errors, sphere centres, contact radii)."""
     names = candidate_names(machine)
-    base = empty_map(machine)
-    jac = centre_jacobian(machine, base, names, np.zeros(len(names)), rotary,
+    jac = centre_jacobian(machine, empty_map(machine), names, np.zeros(len(names)), rotary,
                           probe.sphere, probe.probe_length)
-    shapes = []
-    for p in range(rotary.shape[0]):
-        pts = probe.sphere + probe.rho * normals[p]
-        shapes.append(fit_sphere(pts)[3][:3, :3])
-    return names, jac, np.array(shapes)
-
-
-def _padded(jac: np.ndarray, n: int, s: int, S: int) -> np.ndarray:
-    """(3P, n + 3S): a setup's Jacobian (3P, n + 3) with its sphere columns at setup s."""
-    out = np.zeros((jac.shape[0], n + 3 * S))
-    out[:, :n] = jac[:, :n]
-    out[:, n + 3 * s:n + 3 * s + 3] = jac[:, n:]
-    return out
+    P, m, _ = normals.shape
+    return touch_rows(jac, normals, s, S).reshape(P, m, -1)
 
 
 def _same_rotary(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -196,11 +185,12 @@ def design_setups(machine, probes: list, max_touches: int = 60,
     """[(P_s, r) rad]: the default positions of every setup (``probes``: one
     ProbeSetup per program, each with its own sphere centre), chosen together (module
     docstring) from the candidates of all setups, the home position of each first,
-    until ``max_touches`` per setup are spent (in all: the greedy choice may give one
-    setup more positions than another). ``exclude``: per setup, rotary positions (r,)
-    rad not to use."""
+    until ``max_touches`` are spent in all setups together (the choice may give one
+    setup more positions than another; each needs at least two), then improved by
+    exchanges (``_exchange``). ``exclude``: per setup, rotary positions (r,) rad not to
+    use."""
     S = len(probes)
-    pool, pool_setup, jacs, shapes = [], [], [], []
+    pool, pool_setup, rows = [], [], []
     names = candidate_names(machine)
     n = len(names)
     for s, probe in enumerate(probes):
@@ -212,22 +202,20 @@ def design_setups(machine, probes: list, max_touches: int = 60,
         if cand.shape[0] < 2:
             raise UserError("no feasible rotary positions for this sphere: move it nearer"
                             " the rotary axes or inside the travel, or give --positions")
-        _, jac, sh = _information_blocks(machine, probe, cand, normals)
         pool.append(cand)
         pool_setup.append(np.full(cand.shape[0], s))
-        jacs.append(_padded(jac, n, s, S))
-        shapes.append(sh)
+        rows.append(_information_rows(machine, probe, cand, normals, s, S))
     cand = np.vstack(pool)
     where = np.concatenate(pool_setup)
-    jac = np.vstack(jacs)
-    W = _whitening(np.concatenate(shapes))
-    obs = observability(jac, names, W, spheres=S)
-    keep = [names.index(x) for x in obs.identified] + [n + i for i in range(3 * S)]
-    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * S)])[keep]
-    blocks = (W @ jac[:, keep] * scale).reshape(cand.shape[0], 3, len(keep))
+    rows_all = np.concatenate(rows)  # (C, m, n + 4S)
+    obs = observability(rows_all.reshape(-1, rows_all.shape[2]), names, spheres=S,
+                        radii=S)
+    keep = [names.index(x) for x in obs.identified] + [n + i for i in range(4 * S)]
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(4 * S)])[keep]
+    blocks = rows_all[:, :, keep] * scale
     info_each = np.einsum("pia,pib->pab", blocks, blocks)
     touches = probes[0].touches
-    budget = S * max(2, max_touches // touches)  # max_touches per setup
+    budget = max(2 * S, max_touches // touches)  # max_touches in all setups together
     home = np.all(np.abs(cand) < 1e-12, axis=1)
     chosen = [int(np.flatnonzero(home & (where == s))[0]) for s in range(S)
               if np.any(home & (where == s))]
@@ -236,7 +224,7 @@ def design_setups(machine, probes: list, max_touches: int = 60,
     # D-optimal until the information matrix has full rank, then the position that most
     # lowers the largest standard uncertainty relative to its target (U_LENGTH, U_ANGLE)
     target = np.array([U_ANGLE * LEVER_MM if x.angular else U_LENGTH
-                       for x in obs.identified] + [np.inf] * 3 * S)
+                       for x in obs.identified] + [np.inf] * 4 * S)
 
     def worst(m: np.ndarray) -> float:
         cov = np.linalg.inv(m)
@@ -254,6 +242,7 @@ def design_setups(machine, probes: list, max_touches: int = 60,
                 best, best_val = i, val
         chosen.append(best)
         info = info + info_each[best]
+    chosen = _exchange(info_each, chosen, set(np.flatnonzero(home).tolist()), worst)
     out = []
     for s in range(S):
         mine = [i for i in chosen if where[i] == s]
@@ -262,6 +251,50 @@ def design_setups(machine, probes: list, max_touches: int = 60,
                             " touch budget: raise --max-touches")
         out.append(cand[sorted(mine, key=lambda i: tuple(np.round(cand[i], 9)))])
     return out
+
+
+EXCHANGE_PASSES = 30  # rounds of the exchange that follows the greedy choice
+
+
+def _exchange(info_each: np.ndarray, chosen: list[int], fixed: set[int], worst
+              ) -> list[int]:
+    """Fedorov-style exchange after the greedy choice: swap a chosen position (not one of
+    ``fixed``, the home positions) for a candidate while that lowers ``worst`` (the
+    largest relative standard uncertainty), the best swap first. The greedy choice
+    cannot undo an early step; the exchange can, for the same touch count."""
+    chosen = list(chosen)
+    info = info_each[chosen].sum(axis=0)
+    d = info.shape[0]
+
+    def worst_stack(stack: np.ndarray) -> np.ndarray:
+        ok = np.linalg.matrix_rank(stack, tol=None) == d
+        out = np.full(stack.shape[0], np.inf)
+        if np.any(ok):
+            out[ok] = [worst(m) for m in stack[ok]]
+        return out
+
+    current = worst(info)
+    free = np.array([i for i in range(info_each.shape[0]) if i not in chosen])
+    for _ in range(EXCHANGE_PASSES):
+        if free.size == 0:
+            break
+        best = (current * (1.0 - 1e-6), -1, -1)
+        for a_pos, a in enumerate(chosen):
+            if a in fixed:
+                continue
+            vals = worst_stack(info - info_each[a] + info_each[free])
+            b = int(np.argmin(vals))
+            if vals[b] < best[0]:
+                best = (float(vals[b]), a_pos, b)
+        if best[1] < 0:
+            break
+        a = chosen[best[1]]
+        b = int(free[best[2]])
+        info = info - info_each[a] + info_each[b]
+        chosen[best[1]] = b
+        free[best[2]] = a
+        current = best[0]
+    return chosen
 
 
 def design_positions(machine, probe: ProbeSetup, max_touches: int = 60) -> np.ndarray:
@@ -297,7 +330,7 @@ def make_plan(machine, probe: ProbeSetup, positions: np.ndarray | None = None,
                       max_touches)[0]
 
 
-SAFE_REDESIGNS = 8  # rounds of the default design that drop positions found unsafe
+SAFE_REDESIGNS = 20  # rounds of the default design that drop positions found unsafe
 
 
 def make_plans(machine, probes: list, positions: list | None = None,
@@ -332,14 +365,10 @@ def _plans(machine, probes: list, positions: list) -> list[Plan]:
     S = len(probes)
     geo = [_geometry_at(machine, probe, pos) for probe, pos in zip(probes, positions,
                                                                      strict=True)]
-    names = candidate_names(machine)
-    jacs, shapes = [], []
-    for s, (probe, (pos, normals, _, _)) in enumerate(zip(probes, geo, strict=True)):
-        _, jac, sh = _information_blocks(machine, probe, pos, normals)
-        jacs.append(_padded(jac, len(names), s, S))
-        shapes.append(sh)
-    obs = observability(np.vstack(jacs), names, _whitening(np.concatenate(shapes)),
-                        spheres=S)
+    rows = [_information_rows(machine, probe, pos, normals, s, S).reshape(
+        -1, len(candidate_names(machine)) + 4 * S)
+        for s, (probe, (pos, normals, _, _)) in enumerate(zip(probes, geo, strict=True))]
+    obs = observability(np.vstack(rows), candidate_names(machine), spheres=S, radii=S)
     return [Plan(machine, probe, pos, normals, joints, approach, obs.identified,
                  obs.unobservable, obs.condition)
             for probe, (pos, normals, joints, approach) in zip(probes, geo, strict=True)]

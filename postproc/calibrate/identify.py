@@ -178,21 +178,33 @@ def model_centres(machine, base: ErrorMap, values: dict[str, float], touches: To
                      for p in range(count)])
 
 
-def touch_jacobian(machine, base: ErrorMap, names: list, values: np.ndarray,
-                   touches: Touches, probe_length: float, count: int) -> np.ndarray:
-    """(3P, n) d model_centres / d errors by central differences."""
-    cols = []
-    keys = [n.name for n in names]
-    for j, h in enumerate(_steps(names)):
-        plus, minus = values.copy(), values.copy()
-        plus[j] += h
-        minus[j] -= h
-        gp = model_centres(machine, base, dict(zip(keys, plus, strict=True)), touches,
-                           probe_length, count)
-        gm = model_centres(machine, base, dict(zip(keys, minus, strict=True)), touches,
-                           probe_length, count)
-        cols.append(((gp - gm) / (2 * h)).ravel())
-    return np.array(cols).T.reshape(3 * count, len(names))
+def touch_residuals(machine, base: ErrorMap, values: dict[str, float], setups: list,
+                    centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(N,) mm: each touch's stylus-ball centre through the erroneous machine (``base``
+    plus ``values``) minus its setup's sphere centre, as a distance, minus the setup's
+    contact radius. All zero for exact touches when the model is the truth."""
+    model = ErroneousMachine(machine, _map_with(machine, base, values))
+    out = []
+    for s, (t, length) in enumerate(setups):
+        pts, _ = tip_axis(machine, t.joints, length, model)
+        out.append(np.linalg.norm(pts - centres[s], axis=1) - radii[s])
+    return np.concatenate(out)
+
+
+def touch_rows(jac: np.ndarray, normals: np.ndarray, s: int = 0, S: int = 1
+               ) -> np.ndarray:
+    """(P m, n + 4S) the design's d touch residual / d (errors, every setup's sphere
+    centre, every setup's contact radius) for setup ``s`` of ``S``, from its apparent-
+    centre Jacobian ``jac`` (3P, n + 3) and touch normals (P, m, 3): a touch along n at
+    p sees the apparent centre's shift along n, and the radius (common to the setup)."""
+    P, m, _ = normals.shape
+    n = jac.shape[1] - 3
+    rows = -np.einsum("pmi,pia->pma", normals, jac.reshape(P, 3, n + 3))
+    out = np.zeros((P, m, n + 4 * S))
+    out[..., :n] = rows[..., :n]
+    out[..., n + 3 * s:n + 3 * s + 3] = rows[..., n:]
+    out[..., n + 3 * S + s] = -1.0
+    return out.reshape(P * m, n + 4 * S)
 
 
 def _steps(names: list) -> np.ndarray:
@@ -242,17 +254,18 @@ class Observability:
 
 
 def observability(jac: np.ndarray, names: list, whiten: np.ndarray | None = None,
-                  spheres: int = 1) -> Observability:
-    """Greedy rank test on the columns of ``jac`` (3P, n + 3S): the sphere centres (S of
-    them, the last columns) first, then ``names`` in order; a column that adds no
-    independent direction (relative singular value < RANK_TOL) is unobservable and is
-    expressed in the kept ones."""
-    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * spheres)])
+                  spheres: int = 1, radii: int = 0) -> Observability:
+    """Greedy rank test on the columns of ``jac`` (rows, n + 3S + R): the sphere centres
+    (S of them) and the contact radii (R: 0, or one per setup), the last columns, first,
+    then ``names`` in order; a column that adds no independent direction (relative
+    singular value < RANK_TOL) is unobservable and is expressed in the kept ones."""
+    extra = 3 * spheres + radii
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(extra)])
     js = jac * scale
     if whiten is not None:
         js = whiten @ js
     n = len(names)
-    cen = list(range(n, n + 3 * spheres))
+    cen = list(range(n, n + extra))
     keep = list(cen)
     for j in range(n):
         trial = js[:, keep + [j]]
@@ -264,8 +277,9 @@ def observability(jac: np.ndarray, names: list, whiten: np.ndarray | None = None
     basis = js[:, ident + cen]
     labels = [names[j].name for j in ident] + [
         f"sphere{'' if spheres == 1 else f' {s + 1}'} {c}" for s in range(spheres)
-        for c in "XYZ"]
-    lab_scale = np.concatenate([scale[ident], np.ones(3 * spheres)])
+        for c in "XYZ"] + [f"radius{'' if radii == 1 else f' {s + 1}'}"
+                           for s in range(radii)]
+    lab_scale = np.concatenate([scale[ident], np.ones(extra)])
     for j in range(n):
         if j in ident:
             continue
@@ -299,6 +313,7 @@ class Identification:
     notes: list = field(default_factory=list)
     centres: np.ndarray | None = None  # (S, 3) every setup's sphere centre
     centres_uncertainty: np.ndarray | None = None  # (S, 3)
+    radii: np.ndarray | None = None  # (S,) mm, contact radius (sphere + stylus ball)
 
     def value(self, name: str) -> float:
         return float(self.values[[n.name for n in self.names].index(name)])
@@ -331,14 +346,22 @@ def _as_setups(touches, probe_length, machine) -> list[tuple[Touches, float]]:
     return list(zip(sets, lengths, strict=True))
 
 
-def _setup_centres(machine, base, current, setups, counts) -> np.ndarray:
-    return np.vstack([model_centres(machine, base, current, t, length, c)
-                      for (t, length), c in zip(setups, counts, strict=True)])
-
-
-def _setup_jacobian(machine, base, names, values, setups, counts) -> np.ndarray:
-    return np.vstack([touch_jacobian(machine, base, names, values, t, length, c)
-                      for (t, length), c in zip(setups, counts, strict=True)])
+def _normals(machine, setups, fits) -> list[np.ndarray]:
+    """Per setup (P, m, 3): each touch's unit vector from its position's fitted centre
+    (nominal FK), for the design rows of the rank test; positions with different touch
+    counts are padded by repeating their last touch (which adds no new direction)."""
+    out = []
+    for (t, length), f in zip(setups, fits, strict=True):
+        pts, _ = tip_axis(machine, t.joints, length)
+        m = int(f.count.max())
+        block = np.zeros((f.centres.shape[0], m, 3))
+        for p in range(f.centres.shape[0]):
+            d = pts[t.position == p] - f.centres[p]
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            block[p, :len(d)] = d
+            block[p, len(d):] = d[-1]
+        out.append(block)
+    return out
 
 
 def identify(machine, touches, *, base: ErrorMap | None = None,
@@ -346,17 +369,17 @@ def identify(machine, touches, *, base: ErrorMap | None = None,
              repeatability: float = 1e-3) -> Identification:
     """Stage 1 and 2 (module docstring) on ``touches`` (one Touches, or a list: one per
     setup, each with its own probe length from ``probe_length`` and its own sphere
-    centre); ``base`` gives the component tables (and starting constants) of the model;
-    returns an Identification whose ``error_map`` is ``base`` with the identified
-    constants. ``repeatability`` (mm, 1 sigma) is the probe's: touches that scatter much
-    more about the model mean errors the model lacks, and a note says so."""
+    centre and contact radius); ``base`` gives the component tables (and starting
+    constants) of the model; returns an Identification whose ``error_map`` is ``base``
+    with the identified constants. ``repeatability`` (mm, 1 sigma) is the probe's:
+    touches that scatter much more about the model mean errors the model lacks, and a
+    note says so."""
     setups = _as_setups(touches, probe_length, machine)
     base = base if base is not None else empty_map(machine)
     fits = [fit_spheres(machine, t, length) for t, length in setups]
     counts = [f.centres.shape[0] for f in fits]
     spheres = join_fits(fits)
     S = len(setups)
-    P = spheres.centres.shape[0]
     if min(counts) < 2:
         raise UserError("the result file has touches at only one rotary position; the"
                         " location errors need several",
@@ -364,53 +387,66 @@ def identify(machine, touches, *, base: ErrorMap | None = None,
     candidates = candidate_names(machine)
     n_c = len(candidates)
     centres = np.array([f.centres.mean(axis=0) for f in fits])
-    W = _whitening(spheres.shapes)
+    radii = np.array([float(np.average(f.radii, weights=f.count)) for f in fits])
     # what the design can separate is a property of the nominal geometry (the component
     # errors of a base map are small perturbations that must not make a null direction
     # look weakly observable)
     blocks = []
-    for s, ((_, length), f) in enumerate(zip(setups, fits, strict=True)):
+    for s, ((_, length), f, nrm) in enumerate(zip(setups, fits, _normals(machine, setups,
+                                                                         fits), strict=True)):
         jac_s = centre_jacobian(machine, empty_map(machine), candidates, np.zeros(n_c),
                                 f.rotary, centres[s], length)
-        full = np.zeros((jac_s.shape[0], n_c + 3 * S))
-        full[:, :n_c] = jac_s[:, :n_c]
-        full[:, n_c + 3 * s:n_c + 3 * s + 3] = jac_s[:, n_c:]
-        blocks.append(full)
-    obs = observability(np.vstack(blocks), candidates, W, spheres=S)
+        blocks.append(touch_rows(jac_s, nrm, s, S))
+    obs = observability(np.vstack(blocks), candidates, spheres=S, radii=S)
     names = obs.identified
-    values = np.array([base.constant(n.name) for n in names])
-    keys = [n.name for n in names]
-    eye = np.zeros((3 * P, 3 * S))  # d (c_p^model - c_s(p)) / d c_s = -I
-    for p, s in enumerate(spheres.setup):
-        eye[3 * p:3 * p + 3, 3 * s:3 * s + 3] = np.eye(3)
-    where = spheres.setup
+    n = len(names)
+    values = np.array([base.constant(x.name) for x in names])
+    keys = [x.name for x in names]
+    steps = _steps(names)
+
+    def residual(vals, cen, rad):
+        return touch_residuals(machine, base, dict(zip(keys, vals, strict=True)), setups,
+                               cen, rad)
+
+    def jacobian(vals, cen, rad):
+        cols = []
+        for j, h in enumerate(steps):
+            plus, minus = vals.copy(), vals.copy()
+            plus[j] += h
+            minus[j] -= h
+            cols.append((residual(plus, cen, rad) - residual(minus, cen, rad)) / (2 * h))
+        model = ErroneousMachine(machine, _map_with(machine, base, dict(zip(
+            keys, vals, strict=True))))
+        rest = []
+        for s, (t, length) in enumerate(setups):
+            pts, _ = tip_axis(machine, t.joints, length, model)
+            d = pts - cen[s]
+            block = np.zeros((len(t), 4 * S))
+            block[:, 3 * s:3 * s + 3] = -d / np.linalg.norm(d, axis=1, keepdims=True)
+            block[:, 3 * S + s] = -1.0
+            rest.append(block)
+        return np.hstack([np.array(cols).T.reshape(-1, n), np.vstack(rest)])
+
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007
-        current = dict(zip(keys, values, strict=True))
-        g = _setup_centres(machine, base, current, setups, counts)
-        jac = np.hstack([_setup_jacobian(machine, base, names, values, setups, counts),
-                         -eye])
-        rw = W @ (g - centres[where]).ravel()
-        step, *_ = np.linalg.lstsq(W @ jac, -rw, rcond=None)
-        values = values + step[:len(names)]
-        centres = centres + step[len(names):].reshape(S, 3)
-        if np.all(np.abs(step) < np.concatenate([_steps(names) * 1e-4, [1e-9] * 3 * S])):
+        jac = jacobian(values, centres, radii)
+        step, *_ = np.linalg.lstsq(jac, -residual(values, centres, radii), rcond=None)
+        values = values + step[:n]
+        centres = centres + step[n:n + 3 * S].reshape(S, 3)
+        radii = radii + step[n + 3 * S:]
+        if np.all(np.abs(step) < np.concatenate([steps * 1e-4, [1e-9] * 4 * S])):
             break
     current = dict(zip(keys, values, strict=True))
-    g = _setup_centres(machine, base, current, setups, counts)
-    jac = np.hstack([_setup_jacobian(machine, base, names, values, setups, counts), -eye])
-    jw = W @ jac
-    rw = W @ (g - centres[where]).ravel()
-    n_par = len(names) + 3 * S
+    res = residual(values, centres, radii)
+    jac = jacobian(values, centres, radii)
     N = sum(len(t) for t, _ in setups)
-    dof = N - 4 * P + 3 * P - n_par
-    rss = float(np.sum(spheres.residuals ** 2) + rw @ rw)
+    dof = N - n - 4 * S
     notes = []
     if dof <= 0:
         notes.append(f"no redundancy ({dof} degrees of freedom): uncertainties unknown")
         sigma = float("nan")
     else:
-        sigma = math.sqrt(rss / dof)
+        sigma = math.sqrt(float(res @ res) / dof)
         if sigma > MODEL_MISMATCH * repeatability:
             notes.append(
                 f"the touches scatter {sigma * 1e3:.2f} um (1 sigma) about the model,"
@@ -418,47 +454,49 @@ def identify(machine, touches, *, base: ErrorMap | None = None,
                 " has errors the model does not describe (component errors): give their"
                 " tables with --base-map; without them the identified values are biased"
                 " by more than their uncertainties say")
-    cov = sigma ** 2 * np.linalg.inv(jw.T @ jw)
+    cov = sigma ** 2 * np.linalg.inv(jac.T @ jac)
     unc = np.sqrt(np.diag(cov))
     emap = _map_with(machine, base, current)
     emap = ErrorMap(machine.name, "<calibration>", emap.names, emap.constants, emap.tables,
                     emap.method, {**base.meta, "machine": machine.name})
-    model = ErroneousMachine(machine, emap)
-    touch_res = []
-    for s, ((t, length), f) in enumerate(zip(setups, fits, strict=True)):
-        pts, _ = tip_axis(machine, t.joints, length, model)
-        radius = float(np.average(f.radii, weights=f.count))
-        touch_res.append(np.linalg.norm(pts - centres[s], axis=1) - radius)
-    scale = np.concatenate([column_scale(names)[:-3], np.ones(3 * S)])
-    s = np.linalg.svd(jw * scale, compute_uv=False)
-    cu = unc[len(names):].reshape(S, 3)
-    return Identification(names, values, unc[:len(names)], centres[0], cu[0], sigma, dof,
-                          float(s[0] / s[-1]), obs.unobservable, spheres,
-                          g - centres[where], np.concatenate(touch_res), iterations, emap,
-                          notes, centres, cu)
+    g = np.vstack([model_centres(machine, base, current, t, length, c)
+                   for (t, length), c in zip(setups, counts, strict=True)])
+    scale = np.concatenate([column_scale(names)[:-3], np.ones(4 * S)])
+    sv = np.linalg.svd(jac * scale, compute_uv=False)
+    cu = unc[n:n + 3 * S].reshape(S, 3)
+    return Identification(names, values, unc[:n], centres[0], cu[0], sigma, dof,
+                          float(sv[0] / sv[-1]), obs.unobservable, spheres,
+                          g - centres[spheres.setup], res, iterations, emap,
+                          notes, centres, cu, radii)
 
 
 @dataclass(frozen=True)
 class CheckResult:
-    centre: np.ndarray  # (3,) fitted sphere centre with the map held
+    centre: np.ndarray  # (3,) fitted sphere centre with the map held (the first setup's)
     deviation: np.ndarray  # (P, 3) mm, where the map puts the sphere at p - its centre
     nominal_deviation: np.ndarray  # (P, 3) mm, the same for the nominal machine
-    spheres: SphereFits
+    spheres: SphereFits  # every setup's positions, with their setup index
+    centres: np.ndarray | None = None  # (S, 3) every setup's sphere centre, map held
 
 
-def check(machine, touches: Touches, error_map: ErrorMap, probe_length: float | None = None
-          ) -> CheckResult:
-    """Predicted vs measured sphere centres of an independent measurement: the sphere
-    centre (3 unknowns) is fitted with ``error_map`` held, and with the nominal machine
-    for comparison."""
-    length = machine.tool_length if probe_length is None else float(probe_length)
-    spheres = fit_spheres(machine, touches, length)
-    W = _whitening(spheres.shapes)
-    P = spheres.centres.shape[0]
+def check(machine, touches, error_map: ErrorMap, probe_length=None) -> CheckResult:
+    """Predicted vs measured sphere centres of an independent measurement (one Touches,
+    or a list: one per setup, with ``probe_length`` one value or one per setup, as for
+    ``identify``): each setup's sphere centre (3 unknowns) is fitted with ``error_map``
+    held, and with the nominal machine for comparison."""
+    setups = _as_setups(touches, probe_length, machine)
+    fits = [fit_spheres(machine, t, length) for t, length in setups]
+    spheres = join_fits(fits)
     out = []
     for emap in (error_map, empty_map(machine)):
-        g = model_centres(machine, emap, {}, touches, length, P)
-        eye = np.tile(np.eye(3), (P, 1))
-        centre, *_ = np.linalg.lstsq(W @ eye, W @ g.ravel(), rcond=None)
-        out.append((centre, g - centre))
-    return CheckResult(out[0][0], out[0][1], out[1][1], spheres)
+        cen, dev = [], []
+        for (t, length), f in zip(setups, fits, strict=True):
+            P = f.centres.shape[0]
+            W = _whitening(f.shapes)
+            g = model_centres(machine, emap, {}, t, length, P)
+            eye = np.tile(np.eye(3), (P, 1))
+            c, *_ = np.linalg.lstsq(W @ eye, W @ g.ravel(), rcond=None)
+            cen.append(c)
+            dev.append(g - c)
+        out.append((np.array(cen), np.vstack(dev)))
+    return CheckResult(out[0][0][0], out[0][1], out[1][1], spheres, out[0][0])

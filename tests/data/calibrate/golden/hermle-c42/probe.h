@@ -2,7 +2,7 @@
 1 FUNCTION RESET TCPM
 2 PLANE RESET STAY
 3 M127
-4 ; postproc calibrate plan: machine hermle-c42, sphere 100.000 0.000 60.000 D25, stylus D3, 2 positions, 10 touches, condition 9.7
+4 ; postproc calibrate plan: machine hermle-c42, sphere 100.000 0.000 60.000 D25, stylus D3, 2 positions, 10 touches, condition 15.9
 5 L M140 MB MAX
 6 TOOL CALL 1 Z
 7 ; position 1 of 2: A0.000 C0.000
