@@ -5,10 +5,14 @@ degrees, a limited axis every 15 degrees inside its limits), reduced to the feas
 every touch at least ``STEM_CLEARANCE`` from the sphere's stem; the machine's +Z within
 ``DESCENT_CONE`` of the tool axis, so that the transitions come down from above the
 sphere; every move inside the axis limits. From those, positions are chosen greedily (home
-first) until the touch budget is spent: for the largest determinant of the information
-matrix of the identifiable errors (D-optimal) until it has full rank, then for the
-smallest largest standard uncertainty relative to U_LENGTH / U_ANGLE (minimax). The condition number
-reported is that of the scaled, whitened Jacobian at the chosen design (identify.py).
+first) until the touch budget (all setups together) is spent: for the largest determinant
+of the information matrix of the identifiable errors (D-optimal) until it has full rank,
+then for the smallest largest standard uncertainty relative to U_LENGTH / U_ANGLE
+(minimax); then chosen positions are exchanged for others while that lowers the minimax
+value. The information is that of identify.py's fit: one row per touch (the apparent
+centre's shift along the touch normal), the sphere centre and contact radius of each setup
+as unknowns. The condition number reported is that of those rows, scaled, at the chosen
+design.
 
 Touches at one position: the pole along the tool axis and ``touches - 1`` points
 ``elevation`` above the equator (geometry.touch_normals). Each starts ``clearance`` mm

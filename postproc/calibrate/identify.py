@@ -3,15 +3,19 @@ by Gauss-Newton on the erroneous-machine model (postproc/compensate/model.py).
 
 Stage 1: at each rotary position p the touches' nominal stylus-ball centres x_i (the
 nominal FK of the joints the control recorded) are fitted by a sphere (centre c_p and
-radius rho_p free, so a wrong stylus diameter or probe-radius convention is absorbed).
+radius rho_p free). It checks each position (at least 5 touches, not coplanar) and gives
+the per-position figures of the report; the identification does not use its centres.
 
-Stage 2: with the location errors e and the true sphere centre c (workpiece frame), the
-model predicts the apparent centre at p: the linear joints that put the erroneous
-machine's tip on c at p's rotary angles, pushed through the nominal FK,
-``g_p(e, c) = FK_0(IK_e(c, theta_p))``. Gauss-Newton minimises
-``sum_p (g_p - c_p)^T S_p^-1 (g_p - c_p)`` (S_p: the shape of c_p's covariance from
-stage 1). The standard uncertainties come from the pooled residuals of both stages
-(the variance of one touch, estimated from N - P - n degrees of freedom).
+Stage 2: Gauss-Newton on the touches themselves. With the location errors e, the true
+sphere centre c and the contact radius rho (sphere radius plus stylus-ball radius, one
+per setup: the same sphere and stylus at every position), each touch's residual is
+``|FK_e(q_i) - c| - rho``, FK_e the erroneous machine's stylus-ball centre at the
+recorded joints; the sum of their squares is minimised. A wrong stylus diameter or a
+control that does or does not subtract the ball radius only changes rho. One rho for
+all positions, not one each, is what the touches of one hemisphere per position cannot
+separate from the centre along the tool axis: it makes the uncertainties 15-45 %
+smaller on the same positions (docs/calibration.md). The standard uncertainties come
+from the residuals (the variance of one touch, from N - n - 4S degrees of freedom).
 
 Several setups (result files) can be fitted together: each has its own probe length and
 its own sphere centre (a second stylus length, the sphere raised or moved between the
