@@ -69,6 +69,7 @@ def test_exact_data_identify_the_location_errors_exactly():
     scale = np.array([1e6 if n.angular else 1e3 for n in ident.names])
     assert np.max(np.abs(ident.values - expect) * scale) < 1e-4
     assert np.allclose(ident.centre, setup.sphere, atol=1e-5)
+    assert ident.radii == pytest.approx([plan.probe.rho + 0.003], abs=1e-7)
     assert np.max(np.abs(ident.touch_residuals)) < 1e-6
     assert [n.name for n in ident.names] == [n.name for n in plan.identified]
 
@@ -492,3 +493,55 @@ def test_cli_plan_positions_and_check_per_setup(tmp_path):
                 "--positions", "0,0;45,90", "-o", str(tmp_path / "x.mpf"))
     assert r.returncode == 2 and "1 --positions for 2 setups" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_design_exchange_lowers_the_worst_uncertainty():
+    """The exchange after the greedy choice (design._exchange) keeps the fixed (home)
+    positions and the count, and never raises the objective; on random information
+    blocks it lowers it."""
+    from postproc.calibrate.design import _exchange
+
+    rng = np.random.default_rng(3)
+    rows = rng.normal(size=(40, 5, 6))
+    info_each = np.einsum("pia,pib->pab", rows, rows)
+
+    def worst(m):
+        return float(np.max(np.sqrt(np.diag(np.linalg.inv(m)))))
+
+    chosen = [0, 1, 2, 3]
+    before = worst(info_each[chosen].sum(axis=0))
+    out = _exchange(info_each, chosen, {0}, worst)
+    after = worst(info_each[out].sum(axis=0))
+    assert out[0] == 0 and len(set(out)) == len(chosen)
+    assert after < before
+    again = _exchange(info_each, out, {0}, worst)
+    assert worst(info_each[again].sum(axis=0)) == pytest.approx(after)
+
+
+def test_fit_two_setups_with_their_own_contact_radius():
+    """Two setups (two probe lengths on dmu-65-monoblock, the second stylus 20 um
+    larger), exact touches: each setup's contact radius and sphere centre come back, and
+    the errors to 1e-3 um / urad."""
+    m = load_machine("dmu-65-monoblock")
+    truth = truth_map(m, 3, components=False)
+    sets, lengths, rhos = [], [], []
+    for extra, stylus in ((0.0, 3.0), (150.0, 3.04)):
+        probe = default_probe(m, sphere_site(m), 25.0, stylus,
+                              probe_length=m.tool_length + extra)
+        plan = make_plan(m, probe, np.radians([[-30.0, -120.0], [-30.0, 180.0], [0.0, 0.0],
+                                               [45.0, -150.0], [45.0, -90.0],
+                                               [120.0, -120.0], [120.0, -30.0]]))
+        setup = TrueSetup(truth, probe.sphere + [0.01, 0.02, -0.01], probe.rho,
+                          repeatability=0.0)
+        J = plan.joints.reshape(-1, 3, m.k)
+        q = contact_joints(m, setup, J[:, 1], J[:, 2], probe.probe_length)
+        sets.append(Touches(q, group_positions(q, rotary_index(m)), np.arange(len(q))))
+        lengths.append(probe.probe_length)
+        rhos.append(probe.rho)
+    ident = identify(m, sets, probe_length=lengths)
+    assert ident.radii == pytest.approx(rhos, abs=1e-7)
+    assert np.allclose(ident.centres, sphere_site(m) + [0.01, 0.02, -0.01], atol=1e-5)
+    expect = absorbed_truth(ident, truth)
+    scale = np.array([1e6 if n.angular else 1e3 for n in ident.names])
+    assert np.max(np.abs(ident.values - expect) * scale) < 1e-3
+    assert {"A0S", "B0S"} <= {n.name for n in ident.names}
