@@ -273,9 +273,12 @@ def fit_report(m, ident, lines=None) -> str:
         label = "" if len(centres) == 1 else f" (setup {s + 1})"
         L.append(f"  sphere centre{label} {c[0]:.4f} {c[1]:.4f} {c[2]:.4f} mm +-"
                  f" {cu[0]:.2f} {cu[1]:.2f} {cu[2]:.2f} um")
+        if ident.radii is not None:
+            L.append(f"  contact radius{label} (sphere + stylus ball) {ident.radii[s]:.4f} mm")
     for err, combo in ident.unobservable:
         L.append(f"not separable: {err.name} (kept at its base value; {_combo(err, combo)})")
-    L.append("residual per touch (um, distance to the identified sphere minus its radius):")
+    L.append("residual per touch (um, distance to the identified sphere minus the contact"
+             " radius):")
     for i, r in enumerate(ident.touch_residuals):
         where = f" (line {int(lines[i])})" if lines is not None else ""
         L.append(f"  touch {i + 1:3d}{where}: {r * 1e3:+.2f}")
