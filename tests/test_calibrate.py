@@ -545,3 +545,24 @@ def test_fit_two_setups_with_their_own_contact_radius():
     scale = np.array([1e6 if n.angular else 1e3 for n in ident.names])
     assert np.max(np.abs(ident.values - expect) * scale) < 1e-3
     assert {"A0S", "B0S"} <= {n.name for n in ident.names}
+
+
+def test_design_exchange_keeps_two_positions_per_setup():
+    """A setup with two positions loses none to another setup's candidates, however much
+    better they are; a rank-deficient choice is left as it is."""
+    from postproc.calibrate.design import _exchange
+
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(30, 5, 4))
+    rows[20:] *= 10.0  # setup 1's candidates are far better
+    info_each = np.einsum("pia,pib->pab", rows, rows)
+    group = np.array([0] * 20 + [1] * 10)
+
+    def worst(m):
+        return float(np.max(np.sqrt(np.diag(np.linalg.inv(m)))))
+
+    out = _exchange(info_each, [0, 1, 20, 21], {0, 20}, worst, group)
+    assert sorted(group[out]) == [0, 0, 1, 1]
+    flat = np.zeros((3, 4, 4))
+    flat[:, 0, 0] = 1.0
+    assert _exchange(flat, [0, 1], set(), worst) == [0, 1]

@@ -246,7 +246,8 @@ def design_setups(machine, probes: list, max_touches: int = 60,
                 best, best_val = i, val
         chosen.append(best)
         info = info + info_each[best]
-    chosen = _exchange(info_each, chosen, set(np.flatnonzero(home).tolist()), worst)
+    chosen = _exchange(info_each, chosen, set(np.flatnonzero(home).tolist()), worst,
+                       where)
     out = []
     for s in range(S):
         mine = [i for i in chosen if where[i] == s]
@@ -260,18 +261,23 @@ def design_setups(machine, probes: list, max_touches: int = 60,
 EXCHANGE_PASSES = 30  # rounds of the exchange that follows the greedy choice
 
 
-def _exchange(info_each: np.ndarray, chosen: list[int], fixed: set[int], worst
-              ) -> list[int]:
+def _exchange(info_each: np.ndarray, chosen: list[int], fixed: set[int], worst,
+              group: np.ndarray | None = None, least: int = 2) -> list[int]:
     """Fedorov-style exchange after the greedy choice: swap a chosen position (not one of
     ``fixed``, the home positions) for a candidate while that lowers ``worst`` (the
     largest relative standard uncertainty), the best swap first. The greedy choice
-    cannot undo an early step; the exchange can, for the same touch count."""
+    cannot undo an early step; the exchange can, for the same touch count. ``group``:
+    the setup of each candidate; no swap leaves a setup with fewer than ``least``
+    positions. Without full rank (too small a budget) nothing is exchanged."""
     chosen = list(chosen)
     info = info_each[chosen].sum(axis=0)
     d = info.shape[0]
+    if np.linalg.matrix_rank(info) < d:
+        return chosen
+    group = np.zeros(info_each.shape[0], dtype=int) if group is None else group
 
     def worst_stack(stack: np.ndarray) -> np.ndarray:
-        ok = np.linalg.matrix_rank(stack, tol=None) == d
+        ok = np.linalg.matrix_rank(stack) == d
         out = np.full(stack.shape[0], np.inf)
         if np.any(ok):
             out[ok] = [worst(m) for m in stack[ok]]
@@ -287,6 +293,8 @@ def _exchange(info_each: np.ndarray, chosen: list[int], fixed: set[int], worst
             if a in fixed:
                 continue
             vals = worst_stack(info - info_each[a] + info_each[free])
+            if sum(group[c] == group[a] for c in chosen) <= least:
+                vals[group[free] != group[a]] = np.inf  # the setup keeps its count
             b = int(np.argmin(vals))
             if vals[b] < best[0]:
                 best = (float(vals[b]), a_pos, b)
