@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from postproc.calibrate.acceptance import absorbed_truth, sphere_site, truth_map
-from postproc.calibrate.design import default_probe, make_plan
+from postproc.calibrate.design import default_probe, make_plan, make_plans
 from postproc.calibrate.geometry import rotary_index
 from postproc.calibrate.identify import Touches, fit_sphere, group_positions, identify
 from postproc.calibrate.program import (
@@ -69,6 +69,7 @@ def test_exact_data_identify_the_location_errors_exactly():
     scale = np.array([1e6 if n.angular else 1e3 for n in ident.names])
     assert np.max(np.abs(ident.values - expect) * scale) < 1e-4
     assert np.allclose(ident.centre, setup.sphere, atol=1e-5)
+    assert ident.radii == pytest.approx([plan.probe.rho + 0.003], abs=1e-7)
     assert np.max(np.abs(ident.touch_residuals)) < 1e-6
     assert [n.name for n in ident.names] == [n.name for n in plan.identified]
 
@@ -435,7 +436,10 @@ def test_rs274_accepts_the_probing_program(tmp_path, name, motion):
     """LinuxCNC's interpreter runs the whole probing program of the default design: the
     planner's transitions, one STRAIGHT_PROBE per touch, the probe log opened."""
     m = _variant(name, **motion)
-    plan = make_plan(m, default_probe(m, sphere_site(m), 25.0, 3.0))
+    # the default design as plan makes it: positions the dialect's transitions make
+    # unsafe are dropped and the design is made again (design.make_plans)
+    plan = make_plans(m, [default_probe(m, sphere_site(m), 25.0, 3.0)],
+                      dialect=m.controller.dialect)[0]
     prog = probing_program(plan)
     assert prog.violations == []
     code, canon, err = run_rs274(prog.text, tmp_path)
@@ -443,3 +447,122 @@ def test_rs274_accepts_the_probing_program(tmp_path, name, motion):
     assert canon.count("STRAIGHT_PROBE") == plan.touch_count
     assert 'COMMENT("PROBEOPEN calib_result.txt")' in canon
     assert canon.count("USE_TOOL_LENGTH_OFFSET") >= 2 * plan.rotary.shape[0]
+
+
+def test_cli_plan_positions_and_check_per_setup(tmp_path):
+    """Two setups (two probe lengths on dmu-65-monoblock) with --positions per setup: a
+    program each; check takes both result files, a sphere centre each. With the true map
+    the predicted centres agree with the measured ones to the probe noise; the nominal
+    machine is off by the location errors."""
+    m = load_machine("dmu-65-monoblock")
+    site = sphere_site(m)
+    sphere = ",".join(f"{v:g}" for v in site)
+    truth = tmp_path / "truth.csv"
+    from postproc.compensate.mapfile import format_error_map
+
+    truth.write_text(format_error_map(truth_map(m, 2, False), m))
+    common = ["--machine", "dmu-65-monoblock"]
+    geometry = ["--sphere-diameter", "25", "--stylus-diameter", "3"]
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *geometry,
+                "--probe-length", "150", "--probe-length", "300",
+                "--positions", "0,0;45,90;45,-90", "--positions", "0,0;30,180",
+                "-o", str(tmp_path / "check.mpf"))
+    assert r.returncode == 0, r.stderr
+    for name, positions in (("check.mpf", 3), ("check-2.mpf", 2)):
+        assert (tmp_path / name).read_text().count("MEAS=1") == 5 * positions
+    files = []
+    for s, (name, length) in enumerate((("check.mpf", "150"), ("check-2.mpf", "300"))):
+        out = tmp_path / f"r{s}.txt"
+        r = run_cli("calibrate", "simulate", str(tmp_path / name), *common, "--truth",
+                    str(truth), "--sphere", sphere, *geometry, "--probe-length", length,
+                    "--seed", str(s), "-o", str(out))
+        assert r.returncode == 0, r.stderr
+        files.append(str(out))
+    r = run_cli("calibrate", "check", *files, *common, "--errors", str(truth),
+                "--probe-length", "150", "--probe-length", "300")
+    assert r.returncode == 0, r.stderr
+    assert "setup 1 (r0.txt): 3 positions" in r.stdout
+    assert "setup 2 (r1.txt): 2 positions" in r.stdout
+    assert re.search(r"^\s+2\.2\s+B30\.000 C180\.000", r.stdout, re.M)  # setup 2, 2nd
+    last = r.stdout.strip().splitlines()[-1]
+    with_map, nominal = (float(last.split("RMS ")[1].split()[0]),
+                         float(last.split("RMS ")[2].split()[0]))
+    assert with_map < 2.0 and nominal > 10.0, last
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *geometry,
+                "--probe-length", "150", "--probe-length", "300",
+                "--positions", "0,0;45,90", "-o", str(tmp_path / "x.mpf"))
+    assert r.returncode == 2 and "1 --positions for 2 setups" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_design_exchange_lowers_the_worst_uncertainty():
+    """The exchange after the greedy choice (design._exchange) keeps the fixed (home)
+    positions and the count, and never raises the objective; on random information
+    blocks it lowers it."""
+    from postproc.calibrate.design import _exchange
+
+    rng = np.random.default_rng(3)
+    rows = rng.normal(size=(40, 5, 6))
+    info_each = np.einsum("pia,pib->pab", rows, rows)
+
+    def worst(m):
+        return float(np.max(np.sqrt(np.diag(np.linalg.inv(m)))))
+
+    chosen = [0, 1, 2, 3]
+    before = worst(info_each[chosen].sum(axis=0))
+    out = _exchange(info_each, chosen, {0}, worst)
+    after = worst(info_each[out].sum(axis=0))
+    assert out[0] == 0 and len(set(out)) == len(chosen)
+    assert after < before
+    again = _exchange(info_each, out, {0}, worst)
+    assert worst(info_each[again].sum(axis=0)) == pytest.approx(after)
+
+
+def test_fit_two_setups_with_their_own_contact_radius():
+    """Two setups (two probe lengths on dmu-65-monoblock, the second stylus 20 um
+    larger), exact touches: each setup's contact radius and sphere centre come back, and
+    the errors to 1e-3 um / urad."""
+    m = load_machine("dmu-65-monoblock")
+    truth = truth_map(m, 3, components=False)
+    sets, lengths, rhos = [], [], []
+    for extra, stylus in ((0.0, 3.0), (150.0, 3.04)):
+        probe = default_probe(m, sphere_site(m), 25.0, stylus,
+                              probe_length=m.tool_length + extra)
+        plan = make_plan(m, probe, np.radians([[-30.0, -120.0], [-30.0, 180.0], [0.0, 0.0],
+                                               [45.0, -150.0], [45.0, -90.0],
+                                               [120.0, -120.0], [120.0, -30.0]]))
+        setup = TrueSetup(truth, probe.sphere + [0.01, 0.02, -0.01], probe.rho,
+                          repeatability=0.0)
+        J = plan.joints.reshape(-1, 3, m.k)
+        q = contact_joints(m, setup, J[:, 1], J[:, 2], probe.probe_length)
+        sets.append(Touches(q, group_positions(q, rotary_index(m)), np.arange(len(q))))
+        lengths.append(probe.probe_length)
+        rhos.append(probe.rho)
+    ident = identify(m, sets, probe_length=lengths)
+    assert ident.radii == pytest.approx(rhos, abs=1e-7)
+    assert np.allclose(ident.centres, sphere_site(m) + [0.01, 0.02, -0.01], atol=1e-5)
+    expect = absorbed_truth(ident, truth)
+    scale = np.array([1e6 if n.angular else 1e3 for n in ident.names])
+    assert np.max(np.abs(ident.values - expect) * scale) < 1e-3
+    assert {"A0S", "B0S"} <= {n.name for n in ident.names}
+
+
+def test_design_exchange_keeps_two_positions_per_setup():
+    """A setup with two positions loses none to another setup's candidates, however much
+    better they are; a rank-deficient choice is left as it is."""
+    from postproc.calibrate.design import _exchange
+
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(30, 5, 4))
+    rows[20:] *= 10.0  # setup 1's candidates are far better
+    info_each = np.einsum("pia,pib->pab", rows, rows)
+    group = np.array([0] * 20 + [1] * 10)
+
+    def worst(m):
+        return float(np.max(np.sqrt(np.diag(np.linalg.inv(m)))))
+
+    out = _exchange(info_each, [0, 1, 20, 21], {0, 20}, worst, group)
+    assert sorted(group[out]) == [0, 0, 1, 1]
+    flat = np.zeros((3, 4, 4))
+    flat[:, 0, 0] = 1.0
+    assert _exchange(flat, [0, 1], set(), worst) == [0, 1]

@@ -42,10 +42,11 @@ SPHERE_OFFSET = np.array([0.03, -0.02, 0.04])  # mm, true minus nominal sphere c
 # separate the spindle squareness (A0S, B0S) from the head's offsets, nor grob-g550's XY
 # squareness C0Y from the A head's tilt C0A: a second, 150 mm longer probe separates the
 # first, the sphere raised by 150 mm the second (docs/calibration.md). The design spends
-# 60 touches per setup.
+# MAX_TOUCHES in all setups together (the issue's budget).
 SETUPS = {"dmu-65-monoblock": ((0.0, 0.0), (0.0, 150.0)),
           "grob-g550": ((0.0, 0.0), (0.0, 150.0), (150.0, 0.0))}
 ONE_SETUP = ((0.0, 0.0),)
+MAX_TOUCHES = 60
 
 
 def sphere_site(machine) -> np.ndarray:
@@ -100,12 +101,13 @@ class Outcome:
 
 def run_machine(name: str, seed: int = 0, components: bool = True,
                 samples: bool = True, samples_dir: Path | None = None,
-                base_tables: bool = False, setups=None, max_touches: int | None = None
-                ) -> Outcome:
+                base_tables: bool = False, setups=None, max_touches: int | None = None,
+                repeatability: float = 1e-3) -> Outcome:
     """One simulated calibration. ``base_tables``: fit with the truth's component tables
     as measured by a laser / ballbar (``measured_map``: plus instrument noise) as the
     base map, the route to a full map. ``setups``: ((raise mm, extra probe length mm),
-    ...), default ``SETUPS`` of the machine (else one)."""
+    ...), default ``SETUPS`` of the machine (else one). ``repeatability``: the probe's
+    (1 sigma, mm; 0 gives what the design sees without noise)."""
     from postproc.calibrate.geometry import table_up
     from postproc.machine import load_machine
 
@@ -116,13 +118,14 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
     probes = [default_probe(machine, sphere_site(machine) + rise * up, SPHERE_DIAMETER,
                             STYLUS_DIAMETER, probe_length=machine.tool_length + extra)
               for rise, extra in setups]
-    plans = make_plans(machine, probes, max_touches=max_touches or 60, dialect=dialect)
+    plans = make_plans(machine, probes, max_touches=max_touches or MAX_TOUCHES,
+                       dialect=dialect)
     truth = truth_map(machine, seed, components)
     texts, results, touches, violations = [], [], [], []
     for s, (plan, probe) in enumerate(zip(plans, probes, strict=True)):
         text = probing_program(plan, dialect).text
         setup = TrueSetup(truth, probe.sphere + SPHERE_OFFSET,
-                          probe.rho + STYLUS_ERROR / 2.0, 1e-3, seed + 1000 * s)
+                          probe.rho + STYLUS_ERROR / 2.0, repeatability, seed + 1000 * s)
         run = run_program(machine, text, dialect, setup, probe.probe_length)
         result = format_results(dialect, machine, run.touches, run.rotary_words)
         texts.append(text)
@@ -137,7 +140,7 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
         base = ErrorMap(truth.machine, "<measured tables>", truth.names, {}, meas.tables,
                         truth.method, {})
     ident = identify(machine, touches, probe_length=[p.probe_length for p in probes],
-                     base=base)
+                     base=base, repeatability=max(repeatability, 1e-4))
     expect = absorbed_truth(ident, truth)
     z = np.abs(ident.values - expect) / ident.uncertainty
     ang = np.array([n.angular for n in ident.names])
@@ -152,6 +155,17 @@ def run_machine(name: str, seed: int = 0, components: bool = True,
                    texts[0], results[0], texts, len(plans))
 
 
+def sample_joints(machine, cl_path: Path):
+    """(toolpath, JointPath) of a sample on the nominal machine."""
+    from postproc.diagnostics import Diagnostics
+    from postproc.kinematics import solve_joints
+    from postproc.parse import read_toolpath
+
+    diag = Diagnostics(quiet=True)
+    toolpath = read_toolpath(cl_path, diag=diag)
+    return toolpath, solve_joints(machine, toolpath, diag=diag)
+
+
 def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Path
                      ) -> tuple[float, float, float, float]:
     """RMS tool-tip error (um) of the true machine on the sample's poses: with the
@@ -160,13 +174,8 @@ def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Pa
     by probing the part removes): (before, after, before datum set, after datum set)."""
     from postproc.compensate.compensate import compensate_joints
     from postproc.compensate.model import actual_tool_pose
-    from postproc.diagnostics import Diagnostics
-    from postproc.kinematics import solve_joints
-    from postproc.parse import read_toolpath
 
-    diag = Diagnostics(quiet=True)
-    toolpath = read_toolpath(cl_path, diag=diag)
-    joints = solve_joints(machine, toolpath, diag=diag)
+    toolpath, joints = sample_joints(machine, cl_path)
     target = np.asarray(toolpath.positions, float)
     p0, _ = actual_tool_pose(machine, truth, joints.joints, joints.tool_length)
     comp, _ = compensate_joints(machine, identified, toolpath, joints)
@@ -177,6 +186,21 @@ def compensation_rms(machine, truth: ErrorMap, identified: ErrorMap, cl_path: Pa
         return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
 
     return rms(e0), rms(e1), rms(e0 - e0.mean(axis=0)), rms(e1 - e1.mean(axis=0))
+
+
+def oracle_reduction(machine, truth: ErrorMap, cl_path: Path) -> tuple[float, float]:
+    """RMS reduction (fraction) on the sample with the best location-only map for it
+    (oracle.py): as measured (the oracle fitted as measured) and with the work offset set
+    (the oracle fitted with a free translation); both checked by compensating."""
+    from postproc.calibrate.oracle import oracle_map
+
+    _, joints = sample_joints(machine, cl_path)
+    out = []
+    for datum in (False, True):
+        omap = oracle_map(machine, truth, [joints.joints], [joints.tool_length], datum)
+        b, a, bd, ad = compensation_rms(machine, truth, omap, cl_path)
+        out.append(1.0 - (ad / bd if datum else a / b))
+    return out[0], out[1]
 
 
 def location_only(emap: ErrorMap) -> ErrorMap:
@@ -192,25 +216,34 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--one-setup", action="store_true",
                     help="one sphere position and probe length on every machine")
+    ap.add_argument("--max-touches", type=int, default=MAX_TOUCHES,
+                    help="touch budget of each machine's design, all setups together")
+    ap.add_argument("--loc-only", action="store_true",
+                    help="only the location-only truth (no raw rows)")
     args = ap.parse_args(argv)
     head = (f"{'machine':17s} {'truth':10s} {'touches':>7s} {'cond':>6s} {'max|z|':>7s}"
             f" {'u max um':>8s} {'u max urad':>10s}  RMS tool-tip error before -> after"
             " compensation, um (reduction)")
     print(head)
     for name in args.machines:
-        for comp, base in ((False, False), (True, False), (True, True)):
+        truths = ((False, False),) if args.loc_only else (
+            (False, False), (True, False), (True, True))
+        for comp, base in truths:
             o = run_machine(name, args.seed, comp, base_tables=base,
-                            setups=ONE_SETUP if args.one_setup else None)
+                            setups=ONE_SETUP if args.one_setup else None,
+                            max_touches=args.max_touches)
             parts = []
             for s, (b, a, bd, ad) in o.rms.items():
                 text = (f"{s.split('-')[0]} {b:.1f} -> {a:.2f} ({100 * (1 - a / b):.1f}%;"
                         f" datum set {bd:.1f} -> {ad:.2f}, {100 * (1 - ad / bd):.1f}%)")
-                if comp and not base:  # the best a location-only map can do: the truth
+                if comp and not base:  # the best a location-only map can do
                     folder = bundled_samples()
                     m = load_machine(name)
                     truth = truth_map(m, args.seed, True)
                     _, c, _, cd = compensation_rms(m, truth, location_only(truth), folder / s)
-                    text += (f" [true constants: {100 * (1 - c / b):.1f}%, datum set"
+                    oa, od = oracle_reduction(m, truth, folder / s)
+                    text += (f" [oracle: {100 * oa:.1f}%, datum set {100 * od:.1f}%;"
+                             f" true constants: {100 * (1 - c / b):.1f}%, datum set"
                              f" {100 * (1 - cd / bd):.1f}%]")
                 parts.append(text)
             label = "raw+tables" if base else "raw" if comp else "loc-only"
