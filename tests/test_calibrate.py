@@ -233,6 +233,41 @@ def test_cli_plan_simulate_fit_check(tmp_path):
     assert with_map < 3.0 < nominal
 
 
+def test_cli_fit_refuses_a_map_the_model_cannot_explain(tmp_path):
+    """A machine with component errors that no --base-map describes: the touches scatter
+    several times the probe's repeatability about the location model, so the identified
+    values are biased (compensating with them can make parts worse). The fit prints its
+    report and writes no map, unless --accept-mismatch."""
+    m = load_machine("xyzac-trt")
+    site = sphere_site(m)
+    sphere = ",".join(f"{v:g}" for v in site)
+    truth = tmp_path / "truth.csv"
+    from postproc.compensate.mapfile import format_error_map
+
+    truth.write_text(format_error_map(truth_map(m, 0, True), m))  # raw, with components
+    common = ["--machine", "xyzac-trt"]
+    r = run_cli("calibrate", "plan", *common, "--sphere", sphere, "--sphere-diameter", "25",
+                "--stylus-diameter", "3", "-o", str(tmp_path / "probe.ngc"))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("calibrate", "simulate", str(tmp_path / "probe.ngc"), *common, "--truth",
+                str(truth), "--sphere", sphere, "--sphere-diameter", "25",
+                "--stylus-diameter", "3", "-o", str(tmp_path / "result.txt"))
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "map.csv"
+    r = run_cli("calibrate", "fit", str(tmp_path / "result.txt"), *common, "-o", str(out))
+    assert r.returncode == 2, r.stderr
+    assert "standard uncertainty" in r.stderr  # the report, for the user to judge
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"{tmp_path / 'result.txt'}: error: the touches scatter ")
+    assert "times the probe's repeatability (1 um)" in last
+    assert last.endswith("no map written (--accept-mismatch writes it anyway)")
+    assert "Traceback" not in r.stderr and not out.exists()
+    r = run_cli("calibrate", "fit", str(tmp_path / "result.txt"), *common, "-o", str(out),
+                "--accept-mismatch")
+    assert r.returncode == 0, r.stderr
+    assert out.exists() and "base-map" in r.stderr  # written, with the fit's warning
+
+
 @pytest.mark.parametrize("args,msg", [
     (["--sphere", "1,2"], "three finite numbers"),
     (["--sphere", "112,-7,-35", "--positions", "0,0"], "at least two"),

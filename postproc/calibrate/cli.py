@@ -11,7 +11,7 @@ import numpy as np
 import typer
 
 from postproc.cli_support import user_errors, write_output
-from postproc.diagnostics import UserError
+from postproc.diagnostics import Location, UserError
 
 calibrate_app = typer.Typer(
     help="Kinematic calibration with a touch probe and a sphere: plan the probing program,"
@@ -223,11 +223,20 @@ def fit_cmd(
         " all")] = None,
     repeatability: Annotated[float, Opt(help="probe repeatability, um (1 sigma): touches"
                                         " scattering much more are reported")] = 1.0,
+    accept_mismatch: Annotated[bool, Opt(
+        "--accept-mismatch", help="write the map even when the touches scatter far more"
+        " than the probe's repeatability (errors the model does not describe)")] = False,
 ) -> None:
     """Fit the sphere centres and identify the location errors; write the error map
     (stdout or -o) and the report (stderr). Several result files (the setups of calibrate
-    plan) are fitted together, each with its own sphere centre and probe length."""
-    from postproc.calibrate.identify import identify
+    plan) are fitted together, each with its own sphere centre and probe length.
+
+    When the touches scatter more than MODEL_MISMATCH times ``--repeatability`` about the
+    fitted model, the machine has errors the location model does not describe (its
+    component errors): the identified values are then biased, and compensating with them
+    can make parts worse (docs/calibration.md). The report is printed and no map is
+    written, unless ``--accept-mismatch``."""
+    from postproc.calibrate.identify import MODEL_MISMATCH, identify
     from postproc.calibrate.results import read_results
     from postproc.compensate.mapfile import format_error_map
     from postproc.machine import load_machine
@@ -239,6 +248,15 @@ def fit_cmd(
     ident = identify(m, sets if len(sets) > 1 else sets[0], base=_load_base(base_map, m),
                      probe_length=lengths, repeatability=repeatability * 1e-3)
     report = fit_report(m, ident, np.concatenate([t.line for t in sets]))
+    if ident.sigma_touch > MODEL_MISMATCH * repeatability * 1e-3 and not accept_mismatch:
+        sys.stderr.write(report)
+        raise UserError(
+            f"the touches scatter {ident.sigma_touch * 1e3:.2f} um about the fitted model,"
+            f" {ident.sigma_touch * 1e3 / repeatability:.1f} times the probe's repeatability"
+            f" ({repeatability:g} um): the machine has errors the location model does not"
+            " describe, and a map identified without them can make parts worse; give the"
+            " component tables with --base-map (or check --repeatability); no map written"
+            " (--accept-mismatch writes it anyway)", Location(str(results[0])))
     header = ["identified by postproc calibrate fit from " + " ".join(map(str, results))]
     header += [f"{n.name} = {v * _unit(n)[0]:.3f} +- {u * _unit(n)[0]:.3f} {_unit(n)[1]}"
                for n, v, u in zip(ident.names, ident.values, ident.uncertainty, strict=True)]
