@@ -112,7 +112,8 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
     length = program_tool_length(machine, toolpath, lengths, options.tool_length)
     joints = solve_joints(machine, toolpath, diag=diag, tool_length=length)
     toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
-    joints.meta.pop("solved_rows", None)  # linearisation's, no longer needed
+    for key in ("solved_rows", "unwrapped"):  # linearisation's, no longer needed
+        joints.meta.pop(key, None)
     joints.meta.update(tool_lengths=lengths, spindle=options.spindle,
                        spindle_check="warn" if options.policy == "lenient" else "error")
     nominal, report = joints, None
