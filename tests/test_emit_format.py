@@ -58,7 +58,8 @@ def test_one_number_is_fixed_as_a_column_is(value, decimals):
     """``fixed_point_scalar`` (the one-number path of events and transitions) gives the
     vectorized ``fixed_point`` exactly, and refuses what it refuses."""
     try:
-        expected = int(fixed_point(np.array([value]), decimals)[0])
+        with np.errstate(over="ignore", invalid="ignore"):  # 1e308 * 10**6 is inf: refused
+            expected = int(fixed_point(np.array([value]), decimals)[0])
     except ValueError:
         with pytest.raises(ValueError):
             fixed_point_scalar(value, decimals)
