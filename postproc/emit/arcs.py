@@ -35,7 +35,7 @@ from postproc.emit.geometry import linear_jacobian
 from postproc.emit.numfmt import fixed_point
 from postproc.emit.setup import OutputSetup
 from postproc.kinematics.records import JointPath
-from postproc.parse.records import MoveKind, Toolpath
+from postproc.parse.records import MoveKind, Toolpath, arc_table
 
 PLANE_TOL = 1e-6  # mm: tilt of the arc normal from the principal axis, times the radius
 RIGID_TOL = 1e-9  # |J^T J - I| of the tip map with the rotary axes held
@@ -60,6 +60,13 @@ class ArcPieces:
 
     def __len__(self) -> int:
         return int(self.start.size)
+
+
+def _pick(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``rows[arange(T), cols]`` of a (T, 3) array: one element of each row (a gather on
+    the flat array, which numpy does faster than the two-index form)."""
+    flat = np.ascontiguousarray(rows).reshape(-1)
+    return flat[np.arange(cols.size) * rows.shape[1] + cols]
 
 
 def _empty() -> ArcPieces:
@@ -89,15 +96,16 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     lin = np.array([letters.index(c) for c in "XYZ"])
     dec = np.array([setup.decimals[j] for j in lin])
     half = 0.5 * 10.0 ** -float(dec.min())  # half the coarsest linear digit, mm
-    start = np.array([a.start_index - 1 for a in arcs], dtype=np.int64)
-    end = np.array([a.end_index for a in arcs], dtype=np.int64)
+    table = arc_table(arcs)
+    start = table.start_index - 1
+    end = table.end_index
     keep = (start >= 0) & (end > start) & (end < n_moves)
     sel = np.flatnonzero(keep)
     if sel.size == 0:
         return _empty(), len(arcs)
     start, end = start[sel], end[sel]
-    center_w = np.array([arcs[i].center for i in sel], dtype=float)
-    axis_w = np.array([arcs[i].axis for i in sel], dtype=float)
+    center_w = table.center[sel]
+    axis_w = table.axis[sel]
     a_count = sel.size
     count = end - start + 1
     owner = np.repeat(np.arange(a_count), count)  # (T,) arc of each point
@@ -116,16 +124,20 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     for j in np.flatnonzero(rotary):  # the rotary words do not change
         col = fixed_point(values[:, j], setup.decimals[j])
         bad_point |= col[idx] != col[start[owner]]
-    plane_id = np.full(n_moves, -1, dtype=np.int64)
-    for f, (lo, hi, _) in enumerate(frames):
-        plane_id[lo : hi + 1] = f
-    pid = plane_id[idx]
-    bad_point |= pid != pid[first[owner]]
+    pid = None  # (T,) work plane of each point (-1: none), with frames only
+    pid_first = np.full(a_count, -1, dtype=np.int64)  # ... of each arc's start point
+    if frames:
+        plane_id = np.full(n_moves, -1, dtype=np.int64)
+        for f, (lo, hi, _) in enumerate(frames):
+            plane_id[lo : hi + 1] = f
+        pid = plane_id[idx]
+        pid_first = pid[first]
+        bad_point |= pid != pid_first[owner]
     bad = any_per_arc(bad_point)
 
     # --- the affine map workpiece -> program X Y Z of each arc -------------------------
     positions = np.asarray(toolpath.positions, float)
-    p = np.asarray(values, float)[idx][:, lin]  # (T, 3) program X Y Z of every point
+    p = np.asarray(values, float)[:, lin][idx]  # (T, 3) program X Y Z of every point
     if setup.tcp:  # X Y Z are the tip itself
         tips0 = positions[start]
         maps = np.repeat(np.eye(3)[None], a_count, axis=0)
@@ -135,11 +147,11 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         gram = np.einsum("aji,ajk->aik", jac, jac)
         rigid = np.abs(gram - np.eye(3)[None]).max(axis=(1, 2)) <= RIGID_TOL
         maps = np.transpose(jac, (0, 2, 1))  # the inverse of an orthogonal map
-        in_frame = pid[first] >= 0
+        in_frame = pid_first >= 0
         bad |= ~rigid & ~in_frame
     if frames:  # in a tilted work plane: X Y Z = R^T tip
         stack = np.array([f[2] for f in frames], dtype=float)  # (F, 3, 3)
-        arc_plane = pid[first]
+        arc_plane = pid_first
         tilted = np.flatnonzero(arc_plane >= 0)
         maps[tilted] = np.transpose(stack[arc_plane[tilted]], (0, 2, 1))
         tips0[tilted] = positions[start[tilted]]
@@ -154,8 +166,9 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
 
     # --- circle and helix in the plane ----------------------------------------------
     ka, kb = _FIRST[k], _SECOND[k]
-    u = p[flat, ka[owner]] - center[owner, ka[owner]]
-    v = p[flat, kb[owner]] - center[owner, kb[owner]]
+    rows = np.arange(a_count)
+    u = _pick(p, ka[owner]) - center[rows, ka][owner]
+    v = _pick(p, kb[owner]) - center[rows, kb][owner]
     radius = np.hypot(u, v)
     r0 = radius[first]
     bad |= (r0 <= 10 * half) | (tilt * r0 > PLANE_TOL)
@@ -172,7 +185,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     bad |= ~(ccw | cw) | (inner == 0)
     angle = np.abs(turned)  # (T,) swept angle at each point, rad
     total = angle[last]
-    w = p[flat, k[owner]]
+    w = _pick(p, k[owner])
     with np.errstate(invalid="ignore", divide="ignore"):
         pred = w[first][owner] + (w[last] - w[first])[owner] * angle / total[owner]
     bad |= ~(np.maximum.reduceat(np.abs(w - pred), first) <= half)

@@ -82,14 +82,28 @@ def check_toolpath(toolpath: Toolpath, machine) -> None:
             _text(event.text, where)
         elif isinstance(event, rec.Passthrough):
             _text(event.raw, where)
-    for arc in toolpath.arcs:  # a centre far off is a typo the arc words would carry
-        where = Location(toolpath.source, arc.line, 1)
-        for name, value in zip("XYZ", arc.center, strict=True):
-            _in_range(value, -MAX_COORDINATE, MAX_COORDINATE, f"arc centre {name}", "mm", "",
-                      where)
-        _in_range(arc.radius, 0.0, MAX_COORDINATE, "arc radius", "mm", "", where)
+    _arc_words(toolpath.arcs, toolpath.source)
     if toolpath.part_name is not None:
         _text(toolpath.part_name, Location(toolpath.source, 1, 1))
+
+
+def _arc_words(arcs: tuple[rec.Arc, ...], source: str) -> None:
+    """Refuse the first arc whose centre or radius is out of range (a centre far off is a
+    typo the arc words would carry): all arcs checked at once, the first bad one again
+    on its own for the message."""
+    if not arcs:
+        return
+    table = rec.arc_table(arcs)
+    ok = (np.all(np.abs(table.center) <= MAX_COORDINATE, axis=1) & (table.radius >= 0.0)
+          & (table.radius <= MAX_COORDINATE))  # NaN fails every comparison
+    if ok.all():
+        return
+    arc = arcs[int(np.argmax(~ok))]
+    where = Location(source, arc.line, 1)
+    for name, value in zip("XYZ", arc.center, strict=True):
+        _in_range(value, -MAX_COORDINATE, MAX_COORDINATE, f"arc centre {name}", "mm", "",
+                  where)
+    _in_range(arc.radius, 0.0, MAX_COORDINATE, "arc radius", "mm", "", where)
 
 
 def _in_range(value: float, low: float, high: float, what: str, unit: str, field: str,

@@ -105,32 +105,62 @@ def _hole_segments(toolpath: Toolpath) -> list[tuple[np.ndarray, np.ndarray, np.
     return [(p + clear * k, p - depth * k, k) for p, k, depth, _r, clear in _holes(toolpath)]
 
 
-def _arc_segments(toolpath: Toolpath, sagitta: float = 1e-5, inside=None):
+def _arc_segments(toolpath: Toolpath, sagitta: float = 1e-5):
     """Chords (a, b, ka, kb) of every CL arc at chord error <= ``sagitta`` mm: the true
     arcs, beside their chord-tolerance expansion (a circular block follows the arc, a
     point block its chords). All arcs at once (``parse.arcs`` row functions); an arc
-    that starts on its own centre line is left out. ``inside``: a box (lo, hi) (3,) mm;
+    that starts on its own centre line is left out."""
+    from postproc.parse.arcs import interpolate_axes_rows
+
+    got = _arc_rows(toolpath, sagitta)
+    if got is None:
+        return None
+    p, k, s, e, center, axis, geo, counts = got
+    points = _arc_points(center, axis, geo, p[e], counts)
+    axes = interpolate_axes_rows(k[s], k[e], counts)
+    return (_predecessors(points, p[s], counts), points, _predecessors(axes, k[s], counts),
+            axes)
+
+
+def _predecessors(rows: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Each row's predecessor in ``rows`` (the points of arcs of ``counts`` points each,
+    one after the other), the arc's start (``starts``) for an arc's first point."""
+    out = np.empty_like(rows)
+    out[1:] = rows[:-1]
+    out[np.cumsum(counts) - counts] = starts
+    return out
+
+
+def _arc_points(center, axis, geo, end, counts) -> np.ndarray:
+    from postproc.parse.arcs import arc_points_rows
+
+    return arc_points_rows(center, axis, geo, end, counts)
+
+
+def _arc_rows(toolpath: Toolpath, sagitta: float, inside=None):
+    """The arcs of :func:`_arc_segments` (those that do not start on their centre line):
+    (positions, axes, start and end indices, centres, axes, ``ArcGeometry``, point counts
+    at ``sagitta``), or None when there are none. ``inside``: a box (lo, hi) (3,) mm;
     arcs that lie inside it whole (their centre +- the largest distance of a point from
-    it) are left out as well (the envelope needs only the arcs that may widen it)."""
+    it) are left out as well, and of the others (their point counts checked) those whose
+    every point is inside it by :func:`_arc_box` (the envelope needs only the arcs that
+    may widen it)."""
     from postproc.parse.arcs import (
         MAX_ARC_POINTS,
         _dot,
         arc_geometry_rows,
-        arc_points_rows,
-        interpolate_axes_rows,
         norms,
         segment_counts,
     )
 
     p, k = np.asarray(toolpath.positions, float), np.asarray(toolpath.axes, float)
-    arcs = [a for a in toolpath.arcs if a.start_index - 1 >= 0 and a.end_index < len(p)]
-    if not arcs:
+    table = rec.arc_table(toolpath.arcs)
+    s, e = table.start_index - 1, table.end_index
+    keep = (s >= 0) & (e < len(p))
+    s, e = s[keep], e[keep]
+    if not s.size:
         return None
-    s = np.array([a.start_index - 1 for a in arcs], dtype=np.int64)
-    e = np.array([a.end_index for a in arcs], dtype=np.int64)
-    center = np.array([a.center for a in arcs], dtype=float).reshape(-1, 3)
-    axis = np.array([a.axis for a in arcs], dtype=float).reshape(-1, 3)
-    sweep = np.array([a.sweep for a in arcs], dtype=float)
+    center, axis, sweep = table.center[keep], table.axis[keep], table.sweep[keep]
     d0 = p[s] - center
     ok = norms(d0 - _dot(d0, axis)[:, None] * axis) > 1e-9  # else: on its centre line
     if inside is not None:  # every point of an arc is within `reach` of its centre
@@ -155,16 +185,47 @@ def _arc_segments(toolpath: Toolpath, sagitta: float = 1e-5, inside=None):
                          f"{int(counts[counts > MAX_ARC_POINTS][0])} points (more than "
                          f"{MAX_ARC_POINTS}): check its radius, sweep and TIMES, or use a "
                          "larger chord tolerance")
-    points = arc_points_rows(center, axis, geo, p[e], counts)
-    axes = interpolate_axes_rows(k[s], k[e], counts)
-    first = np.cumsum(counts) - counts  # where each arc's points start
-    before_pts = np.empty_like(points)  # each point's predecessor: the arc start first
-    before_pts[1:] = points[:-1]
-    before_pts[first] = p[s]
-    before_axes = np.empty_like(axes)
-    before_axes[1:] = axes[:-1]
-    before_axes[first] = k[s]
-    return before_pts, points, before_axes, axes
+    if inside is not None:
+        lo_arc, hi_arc = _arc_box(center, axis, geo)
+        ok = ~(np.all(lo_arc > inside[0], axis=1) & np.all(hi_arc < inside[1], axis=1))
+        s, e, center, axis, counts = s[ok], e[ok], center[ok], axis[ok], counts[ok]
+        geo = type(geo)(**{name: value[ok] for name, value in geo.__dict__.items()})
+        if s.size == 0:
+            return None
+    return p, k, s, e, center, axis, geo, counts
+
+
+ANGLE_SLACK = 1e-6  # rad: an extreme this close outside an arc's sweep is taken as on it
+
+
+def _arc_box(center: np.ndarray, axis: np.ndarray, geo) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (m, 3) mm: a box around every point of each arc (the helix or spiral of
+    ``arc_points_rows``: centre + s(t) axis + rad(t) (cos phi e1 + sin phi e2), phi in
+    [0, sweep], s and rad linear in t), per coordinate: the extremes of cos phi e1 +
+    sin phi e2 over the sweep (at an end, or its amplitude where the sweep passes the
+    peak), times the radius range, plus the axial range; widened by 1e-9 relative and
+    1e-9 mm, far beyond the rounding of the points."""
+    e1, e2 = geo.e1, geo.e2
+    sweep = geo.sweep[:, None]
+    amplitude = np.hypot(e1, e2)
+    peak = np.arctan2(e2, e1)  # cos(phi - peak) is 1 there
+
+    def passes(angle: np.ndarray) -> np.ndarray:
+        d = np.mod(angle, 2 * np.pi)
+        return ((sweep >= 2 * np.pi - ANGLE_SLACK) | (d <= sweep + ANGLE_SLACK)
+                | (d >= 2 * np.pi - ANGLE_SLACK))
+
+    at_end = e1 * np.cos(sweep) + e2 * np.sin(sweep)
+    g_hi = np.where(passes(peak), amplitude, np.maximum(e1, at_end))
+    g_lo = np.where(passes(peak + np.pi), -amplitude, np.minimum(e1, at_end))
+    r_lo = np.minimum(geo.r_start, geo.r_end)[:, None]
+    r_hi = np.maximum(geo.r_start, geo.r_end)[:, None]
+    up = np.where(g_hi >= 0, r_hi * g_hi, r_lo * g_hi)
+    down = np.where(g_lo <= 0, r_hi * g_lo, r_lo * g_lo)
+    a0, a1 = geo.s_start[:, None] * axis, geo.s_end[:, None] * axis
+    slack = (np.abs(center) + np.abs(a0) + np.abs(a1) + r_hi) * 1e-9 + 1e-9
+    return (center + np.minimum(a0, a1) + down - slack,
+            center + np.maximum(a0, a1) + up + slack)
 
 
 def _segments(toolpath: Toolpath):
@@ -437,15 +498,25 @@ def safe_envelope(toolpath: Toolpath) -> Envelope | None:
         pts.append(np.vstack([hole + rapto * k, hole - depth * k]))
     pts = np.vstack([x.reshape(-1, 3) for x in pts])
     if toolpath.arcs:  # only arcs that may reach out of the box of the points so far
-        box = (pts.min(axis=0), pts.max(axis=0)) if len(pts) else None
-        arcs = _arc_segments(toolpath, inside=box)
-        if arcs is not None:
-            pts = np.vstack([pts, arcs[0]])
+        box = _extremes(pts) if len(pts) else None
+        got = _arc_rows(toolpath, 1e-5, inside=box)
+        if got is not None:  # their points (the starts are feed-move starts, in pts)
+            p, _k, s, e, center, axis, geo, counts = got
+            points = _arc_points(center, axis, geo, p[e], counts)
+            pts = np.vstack([pts, _predecessors(points, p[s], counts)])
     if not len(pts):
         return None
     r = _tool_radius(toolpath)
-    lo, hi = pts.min(axis=0) - r, pts.max(axis=0) + np.array([r, r, 0.0])
-    return Envelope(lo, hi, r)
+    lo, hi = _extremes(pts)
+    return Envelope(lo - r, hi + np.array([r, r, 0.0]), r)
+
+
+def _extremes(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``pts.min(axis=0), pts.max(axis=0)`` of points (n, 3), column by column (the same
+    values; numpy's reduction over the first axis of a narrow array is 20x slower)."""
+    lo = np.array([pts[:, c].min() for c in range(pts.shape[1])])
+    hi = np.array([pts[:, c].max() for c in range(pts.shape[1])])
+    return lo, hi
 
 
 def depth_below(env: Envelope, tips: np.ndarray, up: np.ndarray) -> np.ndarray:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from itertools import chain
+from operator import attrgetter
 
 import numpy as np
 
@@ -171,3 +173,45 @@ class Toolpath:
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
+
+
+# --- the arcs as arrays -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ArcTable:
+    """The fields of a tuple of :class:`Arc` records as arrays, one row per arc (m,):
+    ``line``, ``start_index`` and ``end_index`` int64, ``center`` and ``axis`` (m, 3)
+    and ``radius``, ``sweep`` float64; the same values as the records'."""
+
+    line: np.ndarray
+    center: np.ndarray
+    axis: np.ndarray
+    radius: np.ndarray
+    sweep: np.ndarray
+    start_index: np.ndarray
+    end_index: np.ndarray
+
+
+_ARC_TABLE: list = []  # [(arcs, table)]: the table of the last tuple asked for
+
+
+def arc_table(arcs: tuple[Arc, ...]) -> ArcTable:
+    """:class:`ArcTable` of ``arcs``, built once per tuple (the checks, the envelope and
+    the circular blocks of one run each ask for the same ``Toolpath.arcs``)."""
+    if _ARC_TABLE and _ARC_TABLE[0][0] is arcs:
+        return _ARC_TABLE[0][1]
+    n = len(arcs)
+
+    def column(name: str, dtype) -> np.ndarray:
+        return np.fromiter(map(attrgetter(name), arcs), dtype, n)
+
+    def vectors(name: str) -> np.ndarray:
+        flat = chain.from_iterable(map(attrgetter(name), arcs))
+        return np.fromiter(flat, float, 3 * n).reshape(n, 3)
+
+    table = ArcTable(column("line", np.int64), vectors("center"), vectors("axis"),
+                     column("radius", float), column("sweep", float),
+                     column("start_index", np.int64), column("end_index", np.int64))
+    _ARC_TABLE[:] = [(arcs, table)]
+    return table
