@@ -8,18 +8,31 @@
 See docs/error-map.md (file format, semantics) and docs/compensation.md (optimizers).
 """
 
-from postproc.compensate.compensate import (
-    OPTIMIZERS,
-    CompensationReport,
-    compensate_joints,
-    residual_errors,
-    solve_poses,
-)
-from postproc.compensate.errormap import ComponentTable, ErrorMap, empty_map
-from postproc.compensate.mapfile import format_error_map, load_error_map, parse_error_map
-from postproc.compensate.model import ErroneousMachine, actual_tool_pose
-from postproc.compensate.names import machine_error_names, required_count
-from postproc.compensate.synth import measured_map, synthetic_map
+from __future__ import annotations
+
+import importlib
+
+# where each name lives: imported on first use, so that a run without an error map (and
+# the command line's start) does not load the compensation modules
+_HOMES = {
+    "OPTIMIZERS": "compensate",
+    "CompensationReport": "compensate",
+    "compensate_joints": "compensate",
+    "residual_errors": "compensate",
+    "solve_poses": "compensate",
+    "ComponentTable": "errormap",
+    "ErrorMap": "errormap",
+    "empty_map": "errormap",
+    "format_error_map": "mapfile",
+    "load_error_map": "mapfile",
+    "parse_error_map": "mapfile",
+    "ErroneousMachine": "model",
+    "actual_tool_pose": "model",
+    "machine_error_names": "names",
+    "required_count": "names",
+    "measured_map": "synth",
+    "synthetic_map": "synth",
+}
 
 __all__ = [
     "OPTIMIZERS",
@@ -40,3 +53,16 @@ __all__ = [
     "solve_poses",
     "synthetic_map",
 ]
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

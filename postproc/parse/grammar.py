@@ -1,4 +1,5 @@
-"""The lark parser of ``grammars/apt.lark`` and its transformer into typed statements.
+"""The parser of ``grammars/apt.lark`` into typed statements: the plain statements
+without lark, the others by lark's parser (``larkparser``, imported on first use).
 
 One logical statement (continuations already joined) is parsed at a time, with the
 transformer running inside the LALR parser (no tree). Every problem comes out as
@@ -13,9 +14,6 @@ import re
 import threading
 from functools import lru_cache
 
-from lark import Lark, Token, Transformer
-from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
-
 from postproc.parse import statements as st
 from postproc.parse.builders import (  # noqa: F401  (re-exported)
     _BUILDERS,
@@ -29,92 +27,23 @@ from postproc.parse.builders import (  # noqa: F401  (re-exported)
 from postproc.resources import grammar_path
 
 
-class _ToStatements(Transformer):
-    """Builds :mod:`statements` records; ``line`` is set by the caller before each parse."""
-
-    line = 0
-    blank_separated = False  # set when a field held several blank-separated items
-
-    # --- generic structure ---------------------------------------------------------
-    def start(self, children):
-        stmt = None
-        comment = None
-        for child in children:
-            if isinstance(child, Token) and child.type == "COMMENT":
-                comment = child
-            else:
-                stmt = child
-        if stmt is None:
-            if comment is None:
-                return None
-            return st.CommentStmt(self.line, str(comment)[2:].strip())
-        return stmt
-
-    def field(self, items):
-        if len(items) > 1:
-            self.blank_separated = True
-        return [_atom_arg(i) if isinstance(i, Token) else i for i in items]
-
-    def arglist(self, children):
-        args: list[Arg] = []
-        comma_col = 0  # column of the comma before the current field (0: the first field)
-        for child in children:
-            if isinstance(child, Token):
-                comma_col = child.column
-            elif child:
-                args.extend(child)
-            else:
-                args.append(Arg("empty", None, comma_col + 1 if comma_col else 0))
-        return args
-
-    def group(self, children):
-        major = children[1]
-        args = children[3]
-        return Arg("group", (str(major).upper(), args), children[0].column, "(group)")
-
-    def text_stmt(self, children):
-        major_tok = children[0]
-        major = re.sub(r"[ \t]+", " ", str(major_tok).upper())
-        text = ""
-        for child in children[1:]:
-            if child.type == "TEXT":
-                text = str(child).strip()
-        if len(text) >= 2 and text[0] == "'" and text[-1] == "'" and "'" not in text[1:-1]:
-            text = text[1:-1]
-        if major == "REMARK":
-            return st.CommentStmt(self.line, text, "REMARK")
-        if major in ("STOP", "OPSTOP"):  # CATIA: STOP/(message for the operator)
-            if text.startswith("(") and text.endswith(")"):
-                text = text[1:-1].strip()
-            return st.Stop(self.line, major == "OPSTOP", text or None)
-        if major == "TOOL PATH":
-            op, sep, tool = _partition_ci(text, ",TOOL,")
-            return st.ToolPathStart(self.line, op.strip(), tool.strip() if sep else None)
-        return st.Text(self.line, major, text)
-
-    def word_stmt(self, children):
-        major_tok = children[0]
-        major = str(major_tok).upper()
-        prefix: list[str] = []
-        args: list[Arg] = []
-        it = iter(children[1:])
-        for child in it:
-            if isinstance(child, Token):
-                if child.type == "ATOM":
-                    prefix.append(str(child).upper())
-                continue
-            args = child
-        slash = next((c for c in children if isinstance(c, Token) and c.type == "SLASH"), None)
-        if args and args[0].kind == "empty" and not args[0].col and slash is not None:
-            args[0] = Arg("empty", None, slash.column + 1)
-        if len(args) == 1 and args[0].kind == "empty":
-            args = []  # RAPID/ or NURBS/
-        if prefix:
-            return st.Generic(self.line, ",".join([major, *prefix]), "", tuple(_plain(args)))
-        builder = _BUILDERS.get(major)
-        if builder is None:
-            return st.Generic(self.line, major, "", tuple(_plain(args)))
-        return builder(self.line, major, major_tok.column, args)
+def text_statement(line: int, major: str, text: str | None) -> st.Stmt:
+    """The record of a text statement ``MAJOR/text`` (the grammar's ``text_stmt``):
+    ``major`` as written (TEXT_MAJOR), ``text`` the TEXT token, None when there is none."""
+    major = re.sub(r"[ \t]+", " ", major.upper())
+    text = (text or "").strip()
+    if len(text) >= 2 and text[0] == "'" and text[-1] == "'" and "'" not in text[1:-1]:
+        text = text[1:-1]
+    if major == "REMARK":
+        return st.CommentStmt(line, text, "REMARK")
+    if major in ("STOP", "OPSTOP"):  # CATIA: STOP/(message for the operator)
+        if text.startswith("(") and text.endswith(")"):
+            text = text[1:-1].strip()
+        return st.Stop(line, major == "OPSTOP", text or None)
+    if major == "TOOL PATH":
+        op, sep, tool = _partition_ci(text, ",TOOL,")
+        return st.ToolPathStart(line, op.strip(), tool.strip() if sep else None)
+    return st.Text(line, major, text)
 
 
 def _partition_ci(text: str, sep: str) -> tuple[str, str, str]:
@@ -122,19 +51,6 @@ def _partition_ci(text: str, sep: str) -> tuple[str, str, str]:
     if k < 0:
         return text, "", ""
     return text[:k], sep, text[k + len(sep):]
-
-
-def _atom_arg(tok: Token) -> Arg:
-    s = str(tok)
-    col = tok.column
-    if tok.type == "STRING":
-        return Arg("str", s[1:-1], col, s)
-    if NUMBER_RE.fullmatch(s):
-        v = float(s)
-        if not math.isfinite(v):
-            raise StatementError(f"number {s!r} is out of range", col)
-        return Arg("num", v, col, s)
-    return Arg("word", s.upper(), col, s)
 
 
 # --- the parser -------------------------------------------------------------------------
@@ -149,58 +65,61 @@ class StatementParser:
     every statement through lark (the tests compare the two)."""
 
     def __init__(self, fast: bool = True) -> None:
-        self._tx = _ToStatements()
-        self._lark_parser: Lark | None = None
+        self._tx = None  # lark's transformer (larkparser.ToStatements), with the parser
+        self._lark_parser = None
+        self._blank = False
         self.fast = fast
 
     @property
-    def lark(self) -> Lark:
-        """lark's LALR parser of the grammar, built on first use (~30 ms: most files
-        never need it, their statements all being plain)."""
+    def lark(self):
+        """lark's LALR parser of the grammar, built on first use (~30 ms, and lark's
+        import: most files never need it, their statements all being plain)."""
         if self._lark_parser is None:
-            self._lark_parser = _lark(self._tx)
+            from postproc.parse import larkparser
+
+            self._tx = larkparser.ToStatements()
+            self._lark_parser = larkparser.build(self._tx)
         return self._lark_parser
 
     def parse(self, text: str, line: int) -> st.Stmt | None:
         """Return the record of ``text``; raises :class:`StatementError` with a column.
 
         Sets ``blank_separated`` when a field held blank-separated items."""
-        tx = self._tx
-        tx.blank_separated = False
+        self._blank = False
         if self.fast:
-            stmt = _FAST_CACHE.get(text, line, self._fast_statement)
+            stmt = _FAST_CACHE.get(text, line, _fast_statement)
             if stmt is not None:
                 return stmt
+        parser = self.lark
+        from postproc.parse import larkparser
+
+        tx = self._tx
+        tx.blank_separated = False
         tx.line = line
         try:
-            stmt = self.lark.parse(text)
-        except StatementError:
-            raise
-        except UnexpectedInput as err:
-            raise _syntax_error(err, text) from None
+            stmt = larkparser.parse(parser, text)
+        finally:
+            self._blank = tx.blank_separated
         if isinstance(stmt, st.Generic) and not stmt.raw:
             stmt = st.Generic(stmt.line, stmt.major, _strip_comment(text), stmt.args)
         return stmt
 
-    def _fast_statement(self, text: str, line: int) -> st.Stmt | None:
-        """A plain word statement (:func:`_plain_statement`) or a plain text statement
-        ``TEXT_MAJOR/text`` (the transformer's own ``text_stmt`` on the tokens lark would
-        make), built without lark; None for anything else."""
-        stmt = _plain_statement(text, line)
-        if stmt is not None:
-            return stmt
-        m = _PLAIN_TEXT.fullmatch(text)
-        if m is None or not text.isascii() or _NOT_TEXT.search(text):
-            return None
-        self._tx.line = line
-        children = [Token("TEXT_MAJOR", m.group(1)), Token("SLASH", "/")]
-        if m.group(2):
-            children.append(Token("TEXT", m.group(2)))
-        return self._tx.text_stmt(children)
-
     @property
     def blank_separated(self) -> bool:
-        return self._tx.blank_separated
+        return self._blank
+
+
+def _fast_statement(text: str, line: int) -> st.Stmt | None:
+    """A plain word statement (:func:`_plain_statement`) or a plain text statement
+    ``TEXT_MAJOR/text`` (what the transformer's ``text_stmt`` makes of lark's tokens),
+    built without lark; None for anything else."""
+    stmt = _plain_statement(text, line)
+    if stmt is not None:
+        return stmt
+    m = _PLAIN_TEXT.fullmatch(text)
+    if m is None or not text.isascii() or _NOT_TEXT.search(text):
+        return None
+    return text_statement(line, m.group(1), m.group(2) or None)
 
 
 _LOCAL = threading.local()
@@ -348,44 +267,7 @@ def _strip_comment(text: str) -> str:
     return (text[:k] if k >= 0 else text).strip()
 
 
-def _syntax_error(err: UnexpectedInput, text: str) -> StatementError:
-    col = getattr(err, "column", 0) or 0
-    if isinstance(err, UnexpectedCharacters):
-        ch = text[col - 1] if 0 < col <= len(text) else ""
-        if ch == "$":
-            return StatementError("a single '$' is only allowed at the end of a line "
-                                  "(continuation); comments start with '$$'", col)
-        if ch == "'":
-            return StatementError("unterminated quoted string", col)
-        return StatementError(f"unexpected character {ch!r}", col)
-    if isinstance(err, UnexpectedEOF):
-        return StatementError("statement ends too early", len(text) + 1)
-    if isinstance(err, UnexpectedToken):
-        tok = err.token
-        if tok.type == "$END":
-            return StatementError("statement ends too early", len(text.rstrip()) + 1)
-        ch = str(tok)[:1]
-        if tok.type == "TEXT" and "TEXT" not in (err.expected or set()):
-            # the contextual lexer found nothing that fits here
-            if ch == "$":
-                return StatementError("a single '$' is only allowed at the end of a line "
-                                      "(continuation); comments start with '$$'", tok.column)
-            if ch == "'":
-                return StatementError("unterminated quoted string", tok.column)
-            return StatementError(f"unexpected character {ch!r}", tok.column)
-        expected = err.expected or set()
-        what = {"SLASH": "'/'", "COMMA": "','", "RPAR": "')'"}
-        names = sorted(what.get(e, e) for e in expected if e in what)
-        hint = f" (expected {' or '.join(names)})" if names else ""
-        return StatementError(f"unexpected {str(tok)!r}{hint}", tok.column or col)
-    return StatementError("syntax error", col)
-
-
 @lru_cache(maxsize=4)
-def _lark_source() -> str:
+def lark_source() -> str:
+    """The grammar's text."""
     return grammar_path().read_text(encoding="utf-8")
-
-
-def _lark(transformer: Transformer) -> Lark:
-    return Lark(_lark_source(), parser="lalr", lexer="contextual", transformer=transformer,
-                maybe_placeholders=False)
