@@ -84,12 +84,11 @@ def apply_arcs(table: MotionTable, pieces, n_moves: int) -> tuple[MotionTable, n
     blocked = np.zeros(n_moves, dtype=bool)
     blocked[table.src[table.force & ~table.rapid & ~table.plane]] = True
     span = np.cumsum(blocked)
-    for i, (s, e) in enumerate(zip(pieces.start, pieces.end, strict=True)):
-        if span[e] - span[s]:
-            continue
-        piece_at[e] = i
-        inside[s + 1] += 1
-        inside[e] -= 1
+    start, end = np.asarray(pieces.start), np.asarray(pieces.end)
+    free = np.flatnonzero(span[end] == span[start])  # the pieces with no text block inside
+    np.maximum.at(piece_at, end[free], free)  # the last piece ending there
+    np.add.at(inside, start[free] + 1, 1)
+    np.add.at(inside, end[free], -1)
     interior = np.cumsum(inside)[:n_moves] > 0
     keep = ~interior[table.src] | table.rapid
     if not keep.all():

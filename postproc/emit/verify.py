@@ -492,30 +492,35 @@ def safe_envelope(toolpath: Toolpath) -> Envelope | None:
     """The envelope of ``toolpath``, or None when it has no feed move."""
     p = np.asarray(toolpath.positions, float)
     kinds = np.asarray(toolpath.kinds)
-    feed = np.flatnonzero((kinds == MoveKind.FEED) | (kinds == MoveKind.ARC))
-    pts = [p[feed], p[feed[feed > 0] - 1]]
+    feed = (kinds == MoveKind.FEED) | (kinds == MoveKind.ARC)
+    ends = feed.copy()  # feed moves and the points they start from
+    ends[:-1] |= feed[1:]
+    parts = [p[ends].reshape(-1, 3)]
     for hole, k, depth, rapto, _clear in _holes(toolpath):  # feed from RAPTO to the depth
-        pts.append(np.vstack([hole + rapto * k, hole - depth * k]))
-    pts = np.vstack([x.reshape(-1, 3) for x in pts])
+        parts.append(np.vstack([hole + rapto * k, hole - depth * k]).reshape(-1, 3))
     if toolpath.arcs:  # only arcs that may reach out of the box of the points so far
-        box = _extremes(pts) if len(pts) else None
-        got = _arc_rows(toolpath, 1e-5, inside=box)
+        got = _arc_rows(toolpath, 1e-5, inside=_extremes(parts))
         if got is not None:  # their points (the starts are feed-move starts, in pts)
             p, _k, s, e, center, axis, geo, counts = got
             points = _arc_points(center, axis, geo, p[e], counts)
-            pts = np.vstack([pts, _predecessors(points, p[s], counts)])
-    if not len(pts):
+            parts.append(_predecessors(points, p[s], counts))
+    box = _extremes(parts)
+    if box is None:
         return None
     r = _tool_radius(toolpath)
-    lo, hi = _extremes(pts)
-    return Envelope(lo - r, hi + np.array([r, r, 0.0]), r)
+    return Envelope(box[0] - r, box[1] + np.array([r, r, 0.0]), r)
 
 
-def _extremes(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``pts.min(axis=0), pts.max(axis=0)`` of points (n, 3), column by column (the same
-    values; numpy's reduction over the first axis of a narrow array is 20x slower)."""
-    lo = np.array([pts[:, c].min() for c in range(pts.shape[1])])
-    hi = np.array([pts[:, c].max() for c in range(pts.shape[1])])
+def _extremes(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The lowest and highest coordinates (3,) of all points of ``parts`` (each (n, 3)),
+    or None when there are none: ``min(axis=0)``/``max(axis=0)`` of the stacked points,
+    column by column without stacking them (the same values; numpy's reduction over the
+    first axis of a narrow array is 20x slower)."""
+    parts = [x for x in parts if len(x)]
+    if not parts:
+        return None
+    lo = np.array([np.min([x[:, c].min() for x in parts]) for c in range(3)])
+    hi = np.array([np.max([x[:, c].max() for x in parts]) for c in range(3)])
     return lo, hi
 
 
