@@ -112,15 +112,21 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     first = np.cumsum(count) - count  # (A,) flat index of each arc's start point
     last = first + count - 1
     flat = np.arange(owner.size)
-    idx = start[owner] + (flat - first[owner])  # (T,) CL index of each point
-    interior = flat != first[owner]
+    at_start = first[owner]  # (T,) flat index of each point's arc start
+    idx = flat - at_start
+    idx += start[owner]  # (T,) CL index of each point
+    interior = flat != at_start
+    del flat, at_start  # (T,) temporaries go as soon as they are used (peak memory)
 
     def any_per_arc(mask):
         return np.bincount(owner, weights=mask, minlength=a_count) > 0
 
     kinds = np.asarray(toolpath.kinds)
     reconf = np.asarray(joints.reconfigure, dtype=bool)
-    bad_point = interior & ((kinds[idx] != MoveKind.ARC) | reconf[idx])
+    bad_point = kinds[idx] != MoveKind.ARC
+    bad_point |= reconf[idx]
+    bad_point &= interior
+    del interior
     for j in np.flatnonzero(rotary):  # the rotary words do not change
         col = fixed_point(values[:, j], setup.decimals[j])
         bad_point |= col[idx] != col[start[owner]]
@@ -134,6 +140,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         pid_first = pid[first]
         bad_point |= pid != pid_first[owner]
     bad = any_per_arc(bad_point)
+    del bad_point
 
     # --- the affine map workpiece -> program X Y Z of each arc -------------------------
     positions = np.asarray(toolpath.positions, float)
@@ -172,10 +179,14 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     radius = np.hypot(u, v)
     r0 = radius[first]
     bad |= (r0 <= 10 * half) | (tilt * r0 > PLANE_TOL)
-    bad |= np.maximum.reduceat(np.abs(radius - r0[owner]), first) > half
+    radius -= r0[owner]
+    bad |= np.maximum.reduceat(np.abs(radius, out=radius), first) > half
+    del radius
     theta = np.arctan2(v, u)
+    del u, v
     step = np.zeros(owner.size)
     step[1:] = (theta[1:] - theta[:-1] + np.pi) % (2 * np.pi) - np.pi
+    del theta
     step[first] = 0.0
     turned = np.cumsum(step)
     turned -= turned[first][owner]  # signed angle from each arc's start
@@ -183,12 +194,16 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     ccw = np.bincount(owner, weights=step > 0, minlength=a_count) == inner
     cw = np.bincount(owner, weights=step < 0, minlength=a_count) == inner
     bad |= ~(ccw | cw) | (inner == 0)
-    angle = np.abs(turned)  # (T,) swept angle at each point, rad
+    del step
+    angle = np.abs(turned, out=turned)  # (T,) swept angle at each point, rad
+    del turned
     total = angle[last]
     w = _pick(p, k[owner])
     with np.errstate(invalid="ignore", divide="ignore"):
         pred = w[first][owner] + (w[last] - w[first])[owner] * angle / total[owner]
-    bad |= ~(np.maximum.reduceat(np.abs(w - pred), first) <= half)
+    pred -= w
+    bad |= ~(np.maximum.reduceat(np.abs(pred, out=pred), first) <= half)
+    del pred
     good = np.flatnonzero(~bad)
     refused = len(arcs) - good.size
     if good.size == 0:

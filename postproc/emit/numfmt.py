@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-_LUT3 = np.array([list(f"{i:03d}".encode()) for i in range(1000)], dtype=np.uint8)  # (1000, 3)
+# (1000, 3) ASCII digits of 0..999, zero padded
+_LUT3 = (np.arange(1000)[:, None] // np.array([100, 10, 1]) % 10 + 48).astype(np.uint8)
 _MAX_FIXED = 10**15  # |value * 10**decimals| limit: exact in float64 and int64
 
 
@@ -67,10 +68,10 @@ def _lead_table(last: bool) -> np.ndarray:
     """(1000, 3) digits of 0..999 with the leading zeros as NUL; ``last``: the group
     holding the units digit, where 0 is written as ``0``."""
     table = _LUT3.copy()
-    for i in range(1000):
-        text = str(i) if (i or last) else ""
-        table[i] = 0
-        table[i, 3 - len(text):] = np.frombuffer(text.encode(), dtype=np.uint8)
+    table[:100, 0] = 0  # 0..99: no hundreds digit
+    table[:10, 1] = 0  # 0..9: no tens digit
+    if not last:
+        table[0, 2] = 0  # 0 in a leading group: nothing
     return table
 
 
