@@ -34,6 +34,7 @@ import numpy as np
 from postproc.emit.geometry import linear_jacobian
 from postproc.emit.numfmt import fixed_point
 from postproc.emit.setup import OutputSetup
+from postproc.intsets import unique_ints
 from postproc.kinematics.records import JointPath
 from postproc.parse.records import MoveKind, Toolpath, arc_table
 
@@ -230,7 +231,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     i0, i1, pa = ends[:-1][seg], ends[1:][seg], arc_of[:-1][seg]
     sweep = angle[i1] - angle[i0]
     piece_bad = (i1 <= i0) | (sweep > limit)
-    redo = np.unique(pa[piece_bad])
+    redo = unique_ints(pa[piece_bad])
     if redo.size:  # equal shares do not fit: cut these arcs one by one
         keep_piece = ~np.isin(pa, redo)
         i0, i1, pa = i0[keep_piece], i1[keep_piece], pa[keep_piece]
@@ -253,7 +254,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     arc_ok[pa[~ok]] = False
     take = arc_ok[pa]
     i0, i1, pa, sweep = i0[take], i1[take], pa[take], sweep[take]
-    refused = len(arcs) - np.unique(pa).size
+    refused = len(arcs) - unique_ints(pa).size
     dw = w[i1] - w[i0]
     return ArcPieces(idx[i0], idx[i1], k[pa].astype(np.int8), ccw[pa], center[pa],
                      np.hypot(r0[pa] * sweep, dw), sweep), refused

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from postproc.diagnostics import Location, UserError
+from postproc.intsets import unique_ints
 from postproc.machine.model import MAX_COORDINATE
 from postproc.parse import records as rec
 from postproc.parse.records import Toolpath
@@ -244,7 +245,7 @@ def _lines_with(body: bytearray, newlines: np.ndarray, keys: tuple[bytes, ...]
         return []
     if newlines.size == 0:  # one line
         return [(0, len(body))]
-    rows = np.unique(np.searchsorted(newlines, hits))
+    rows = unique_ints(np.searchsorted(newlines, hits))
     starts = np.where(rows > 0, newlines[np.maximum(rows - 1, 0)] + 1, 0)
     ends = np.where(rows < newlines.size, newlines[np.minimum(rows, newlines.size - 1)],
                     len(body))
@@ -537,7 +538,7 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
             out.append(Violation(int(row[i]) + 1, -int(i) - 1, what(i)))
 
     # dwell words: the F (Sinumerik) or P (Fanuc ms, LinuxCNC s) of a G4 block
-    g4_rows = np.unique(row[char["G"] & (values == 4)])
+    g4_rows = unique_ints(row[char["G"] & (values == 4)])
     in_g4 = np.isin(row, g4_rows)
     dwell_letter = {"sinumerik": "F", "fanuc": "P", "linuxcnc": "P"}.get(ctrl.dialect)
     scale = 1e-3 if ctrl.dialect == "fanuc" else 1.0

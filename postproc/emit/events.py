@@ -22,6 +22,7 @@ from postproc.emit.transitions import (
     start_lines,
     tool_call_lines,
 )
+from postproc.intsets import union_ints
 from postproc.kinematics.records import JointPath
 from postproc.parse import records as rec
 from postproc.parse.records import MoveKind, Toolpath
@@ -137,7 +138,7 @@ class EventWriter:
                                 & (kinds != MoveKind.CYCLE))
         changes = {e.index for e in toolpath.events if isinstance(e, rec.ToolChange)}
         reconf = np.array([i for i in reconf if i > 0 and int(i) not in changes], np.int64)
-        self.reorient = np.union1d(reorienting_rapids(setup, machine, toolpath, joints),
+        self.reorient = union_ints(reorienting_rapids(setup, machine, toolpath, joints),
                                    reconf).astype(np.int64)
         self.reorientations = 0
         # the moves transitions start from or go to, solved in one call

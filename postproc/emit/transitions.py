@@ -39,6 +39,7 @@ import numpy as np
 from postproc.emit.geometry import linear_step
 from postproc.emit.numfmt import format_fixed
 from postproc.emit.setup import OutputSetup, machine_axes
+from postproc.intsets import unique_ints
 
 APPROACH_CLEARANCE = 2.0  # mm above the CL's safe envelope where an approach ends inside it
 AXIS_RETRACT = "\x01"  # marks the retract along the tool axis (dropped after a plane)
@@ -224,7 +225,7 @@ class TransitionPlanner:
         n = len(self.values)
         if n == 0 or not hasattr(self.machine, "tool_home"):
             return
-        idx = np.unique(np.clip(np.asarray(indices, dtype=np.int64), 0, n - 1))
+        idx = unique_ints(np.clip(np.asarray(indices, dtype=np.int64), 0, n - 1))
         if idx.size == 0:
             return
         from postproc.kinematics.forward import workpiece_transform

@@ -142,6 +142,8 @@ def _number_rows(body: str, n: int, allowed: tuple[int, ...], kernel=None
     (n, max(allowed)) float64 (NaN-padded) and counts (n,) int8; None if a line has a
     count not in ``allowed``, an empty field or a number numpy reads differently.
     ``kernel``: the number reader of :func:`numbers_kernel`, or None (numpy)."""
+    if n <= SMALL_RUN:
+        return _small_number_rows(body, n, allowed)
     raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
     bounds = np.empty(n + 1, dtype=np.int64)
     newlines = np.flatnonzero(raw == 10)
@@ -176,6 +178,37 @@ def _number_rows(body: str, n: int, allowed: tuple[int, ...], kernel=None
         cols = np.arange(total) - np.repeat(starts, counts)
         values[rows, cols] = flat
     return values, counts.astype(np.int8)
+
+
+SMALL_RUN = 24  # lines: up to this many, numbers are read by float() (no numpy call each)
+
+
+def _small_number_rows(body: str, n: int, allowed: tuple[int, ...]
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_number_rows` of a few lines, each field by ``float()`` (the same correctly
+    rounded value as ``numpy.fromstring``; on the characters ``body`` may hold it reads
+    exactly the grammar's numbers), the arrays built once; None where a line has a count
+    not in ``allowed``, a field that is no number (an empty one too) or an infinite one."""
+    width = max(allowed)
+    rows: list[list[float]] = []
+    counts: list[int] = []
+    pad = [math.nan] * width
+    for line in body.split("\n"):
+        fields = line.split(",")
+        count = len(fields)
+        if count not in allowed:
+            return None
+        try:
+            row = [float(f) for f in fields]
+        except ValueError:
+            return None
+        if not all(map(math.isfinite, row)):
+            return None
+        rows.append(row + pad[count:])
+        counts.append(count)
+    if len(rows) != n:
+        return None
+    return np.array(rows, dtype=np.float64), np.array(counts, dtype=np.int8)
 
 
 def arc_text(joined: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
