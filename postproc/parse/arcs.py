@@ -112,19 +112,34 @@ def arc_points_rows(center: np.ndarray, axis: np.ndarray, geo: ArcGeometry, end:
 
     t = _fractions(counts, total)
     phi = t * per_point(geo.sweep)
-    r0 = per_point(geo.r_start)
-    rad = r0 + (per_point(geo.r_end) - r0) * t
-    s0 = per_point(geo.s_start)
-    s = s0 + (per_point(geo.s_end) - s0) * t
+    rad = _blend(geo.r_start, geo.r_end, t, per_point)
+    s = _blend(geo.s_start, geo.s_end, t, per_point)
     rc = rad * np.cos(phi)
     rs = rad * np.sin(phi)
-    # (total, 3) at once: per element the same operations in the same order as one
-    # column at a time, so the same bits
-    pts = (np.repeat(center, counts, axis=0) + s[:, None] * np.repeat(axis, counts, axis=0)
-           + rc[:, None] * np.repeat(geo.e1, counts, axis=0)
-           + rs[:, None] * np.repeat(geo.e2, counts, axis=0))
+    del rad, phi
+    # column by column: per element center + s axis + rc e1 + rs e2, in this order, as
+    # one arc alone gives it
+    pts = np.empty((total, 3))
+    for c in range(3):
+        col = per_point(center[:, c])
+        col += s * per_point(axis[:, c])
+        col += rc * per_point(geo.e1[:, c])
+        col += rs * per_point(geo.e2[:, c])
+        pts[:, c] = col
     pts[last] = end
     return pts
+
+
+def _blend(a: np.ndarray, b: np.ndarray, t: np.ndarray, per_point) -> np.ndarray:
+    """``a + (b - a) * t`` per point (``a``, ``b`` per arc, ``per_point`` repeats them):
+    the difference taken per arc (the same value as per point); where no arc changes,
+    ``a + 0.0`` (what ``(b - a) * t`` adds then)."""
+    step = b - a
+    if not step.any():
+        return per_point(a + 0.0)
+    out = per_point(step)
+    out *= t
+    return per_point(a) + out
 
 
 def _fractions(counts: np.ndarray, total: int) -> np.ndarray:

@@ -429,7 +429,7 @@ class Interpreter(ArcMoves, ModalStatements):
         if self.units == "inch":
             self._check_inch_plausible()
         if self.chunks:
-            chunks = self.chunks
+            chunks = [list(c) for c in self.chunks]  # fields dropped as they are joined
             self.chunks = []
             pos = _concat(chunks, 0)
             axes = _concat(chunks, 1)
@@ -477,10 +477,13 @@ def _inch_evidence(fast_cut, chunks) -> list[str]:
     return evidence
 
 
-def _concat(chunks: list, k: int) -> np.ndarray:
-    """Concatenate field ``k`` of the chunks, dropping each chunk's field as it goes."""
-    out = np.concatenate([c[k] for c in chunks])
-    return out
+def _concat(chunks: list[list], k: int) -> np.ndarray:
+    """Concatenate field ``k`` of the chunks and drop it from them (peak memory: the
+    chunks and the whole arrays are held together one field at a time)."""
+    parts = [c[k] for c in chunks]
+    for c in chunks:
+        c[k] = None
+    return np.concatenate(parts)
 
 
 _HANDLERS = {
