@@ -104,13 +104,15 @@ def arc_records(lines, center, axis, radius, sweep, counts, start_indices) -> li
     built without the frozen ``__init__`` (the same fields, about 5x faster)."""
     out = []
     new = object.__new__
+    set_dict = object.__setattr__  # the instance dict in one step (a frozen record)
     Arc = rec.Arc
-    for ln, c, a, r, sw, k, s0 in zip(lines.tolist(), center.tolist(), axis.tolist(),
-                                      radius.tolist(), sweep.tolist(), counts.tolist(),
+    for ln, c, a, r, sw, k, s0 in zip(lines.tolist(), map(tuple, center.tolist()),
+                                      map(tuple, axis.tolist()), radius.tolist(),
+                                      sweep.tolist(), counts.tolist(),
                                       np.asarray(start_indices).tolist(), strict=True):
         arc = new(Arc)
-        arc.__dict__.update(line=ln, center=tuple(c), axis=tuple(a), radius=r, sweep=sw,
-                            start_index=s0, end_index=s0 + k - 1)
+        set_dict(arc, "__dict__", {"line": ln, "center": c, "axis": a, "radius": r,
+                                   "sweep": sw, "start_index": s0, "end_index": s0 + k - 1})
         out.append(arc)
     return out
 

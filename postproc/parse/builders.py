@@ -45,7 +45,7 @@ def new_arg(kind: str, value: object, col: int, raw: str) -> Arg:
     """``Arg(kind, value, col, raw)`` without the frozen dataclass's ``__init__`` (the
     same fields; a third of the time, for the reader's plain statements)."""
     arg = object.__new__(Arg)
-    arg.__dict__.update(kind=kind, value=value, col=col, raw=raw)
+    object.__setattr__(arg, "__dict__", {"kind": kind, "value": value, "col": col, "raw": raw})
     return arg
 
 

@@ -236,9 +236,7 @@ def at_line(template: st.Stmt | None, line: int) -> st.Stmt | None:
     if template is None or template.line == line:
         return template
     out = object.__new__(type(template))
-    d = out.__dict__
-    d.update(template.__dict__)
-    d["line"] = line
+    object.__setattr__(out, "__dict__", {**template.__dict__, "line": line})
     return out
 
 
