@@ -35,13 +35,14 @@ from postproc.cli_options import run_options as _options
 from postproc.cli_support import user_errors, write_output, write_target_check
 from postproc.diagnostics import Diagnostics
 
-app = typer.Typer(
+_SETTINGS = dict(
     name="postproc",
     help="APT/CL cutter-location files to G-code for real 3-, 4- and 5-axis machines.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+app = typer.Typer(**_SETTINGS)
 
 
 @app.command()
@@ -171,8 +172,30 @@ def _register_subcommands() -> None:
 _register_subcommands()
 
 
+#: commands whose runs are parsed by an app holding that command alone (see main)
+_ALONE = ("run",)
+
+
 def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] in _ALONE:
+        _alone(sys.argv[1])()
+        return
     app()
+
+
+def _alone(name: str) -> typer.Typer:
+    """An app with ``app``'s settings and its command ``name`` only: ``postproc run ...``
+    parses and runs the same, without building the click commands of all the others
+    (~20 ms of every start). A callback keeps it a group, so ``run`` stays a word."""
+    one = typer.Typer(**_SETTINGS)
+    one.registered_commands = [c for c in app.registered_commands
+                               if (c.name or c.callback.__name__) == name]
+
+    @one.callback()
+    def _group() -> None:
+        pass
+
+    return one
 
 
 if __name__ == "__main__":
