@@ -4,10 +4,11 @@ saves building every other command at start): it answers exactly as the full app
 from __future__ import annotations
 
 import pytest
-from helpers import SAMPLES
 from typer.testing import CliRunner
 
 from postproc import cli
+
+from helpers import SAMPLES
 
 POCKET = str(SAMPLES / "pocket-3axis.cls")
 
