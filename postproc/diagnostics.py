@@ -82,6 +82,11 @@ class Diagnostics:
         if count == 0:
             self.warn(message, where)
 
+    def warned(self, key: str) -> bool:
+        """True once :meth:`warn_once` has had ``key`` (a repeat prints nothing, so its
+        location need not be built)."""
+        return key in self._once
+
     @property
     def warnings(self) -> list[str]:
         return [m for m in self.messages if ": warning: " in m or m.startswith("warning: ")]

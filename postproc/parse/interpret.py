@@ -85,6 +85,9 @@ class Interpreter(ArcMoves, ModalStatements):
         if self._buffer is not None:
             self._buffer.append((line if order is None else order, line, key, message))
             return
+        if self.diag.warned(key):  # counted only: no location to build
+            self.diag.warn_once(key, message)
+            return
         self.diag.warn_once(key, message, self.where(line) if self.where else None)
 
     def snapshot(self) -> tuple:
