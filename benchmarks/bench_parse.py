@@ -103,7 +103,7 @@ def corpus_table(shared: Path, runs: int) -> None:
              if p.is_file() and p.name != "SOURCES.md"]
     if not files:
         raise SystemExit(f"no corpus under {shared / 'corpus'}")
-    print(f"{'file':<46} {'lines':>7} {'wall s':>8} {'cpu s':>7} {'lines/s':>10} "
+    print(f"{'file':<46} {'lines':>7} {'wall s':>9} {'cpu s':>9} {'lines/s':>10} "
           f"{'ratio':>6}  note")
     total_lines = total_wall = 0.0
     worst = math.inf
@@ -132,7 +132,7 @@ def corpus_table(shared: Path, runs: int) -> None:
         worst = min(worst, rate)
         total_lines += n
         total_wall += best[0]
-        print(f"{path.parent.name + '/' + path.name:<46} {n:>7} {best[0]:>8.4f} {best[1]:>7.4f} "
+        print(f"{path.parent.name + '/' + path.name:<46} {n:>7} {best[0]:>9.6f} {best[1]:>9.6f} "
               f"{rate:>10,.0f} {rate / CORPUS_TARGET:>6.2f}  {note}")
     print(f"all files: {total_lines:,.0f} lines in {total_wall:.2f} s "
           f"({total_lines / total_wall:,.0f} lines/s); slowest file {worst:,.0f} lines/s; "
