@@ -63,11 +63,34 @@ class ArcPieces:
         return int(self.start.size)
 
 
-def _pick(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """``rows[arange(T), cols]`` of a (T, 3) array: one element of each row (a gather on
-    the flat array, which numpy does faster than the two-index form)."""
-    flat = np.ascontiguousarray(rows).reshape(-1)
-    return flat[np.arange(cols.size) * rows.shape[1] + cols]
+class _PointXYZ:
+    """The program's X Y Z (3 columns ``lin`` of ``values`` (N, k)) of the arcs' points
+    (CL indices ``idx`` (T,)), read from ``values`` where they are asked for; the (T, 3)
+    table itself is made only when points are set (in tilted work planes)."""
+
+    def __init__(self, values: np.ndarray, lin: np.ndarray, idx: np.ndarray) -> None:
+        whole = values.shape[1] == 3 and np.array_equal(lin, np.arange(3))
+        self.xyz = np.ascontiguousarray(values if whole else values[:, lin])  # (N, 3)
+        self.idx = idx
+        self.table: np.ndarray | None = None  # (T, 3) once a point is set
+
+    def set(self, points: np.ndarray, xyz: np.ndarray) -> None:
+        if self.table is None:
+            self.table = self.xyz[self.idx]
+        self.table[points] = xyz
+
+    def rows(self, points: np.ndarray) -> np.ndarray:
+        """(len(points), 3) X Y Z of the points at flat indices ``points``."""
+        if self.table is not None:
+            return self.table[points]
+        return self.xyz[self.idx[points]]
+
+    def pick(self, cols: np.ndarray) -> np.ndarray:
+        """(T,) column ``cols[t]`` of every point ``t`` (a gather on the flat array, which
+        numpy does faster than the two-index form)."""
+        if self.table is not None:
+            return self.table.reshape(-1)[np.arange(cols.size) * 3 + cols]
+        return self.xyz.reshape(-1)[self.idx * 3 + cols]
 
 
 def _empty() -> ArcPieces:
@@ -145,7 +168,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
 
     # --- the affine map workpiece -> program X Y Z of each arc -------------------------
     positions = np.asarray(toolpath.positions, float)
-    p = np.asarray(values, float)[:, lin][idx]  # (T, 3) program X Y Z of every point
+    pts_xyz = _PointXYZ(np.asarray(values, float), lin, idx)  # program X Y Z of the points
     if setup.tcp:  # X Y Z are the tip itself
         tips0 = positions[start]
         maps = np.repeat(np.eye(3)[None], a_count, axis=0)
@@ -164,9 +187,9 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         maps[tilted] = np.transpose(stack[arc_plane[tilted]], (0, 2, 1))
         tips0[tilted] = positions[start[tilted]]
         pts = np.flatnonzero(pid >= 0)
-        p[pts] = np.einsum("ti,tij->tj", positions[idx[pts]], stack[pid[pts]])
+        pts_xyz.set(pts, np.einsum("ti,tij->tj", positions[idx[pts]], stack[pid[pts]]))
     normal = np.einsum("aij,aj->ai", maps, axis_w)
-    center = p[first] + np.einsum("aij,aj->ai", maps, center_w - tips0)
+    center = pts_xyz.rows(first) + np.einsum("aij,aj->ai", maps, center_w - tips0)
     k = np.argmax(np.abs(normal), axis=1)
     bad |= ~np.isin(k, np.array(setup.arc_normals, dtype=np.int64))
     along = np.take_along_axis(normal, k[:, None], axis=1)[:, 0]
@@ -175,8 +198,8 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     # --- circle and helix in the plane ----------------------------------------------
     ka, kb = _FIRST[k], _SECOND[k]
     rows = np.arange(a_count)
-    u = _pick(p, ka[owner]) - center[rows, ka][owner]
-    v = _pick(p, kb[owner]) - center[rows, kb][owner]
+    u = pts_xyz.pick(ka[owner]) - center[rows, ka][owner]
+    v = pts_xyz.pick(kb[owner]) - center[rows, kb][owner]
     radius = np.hypot(u, v)
     r0 = radius[first]
     bad |= (r0 <= 10 * half) | (tilt * r0 > PLANE_TOL)
@@ -199,7 +222,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     angle = np.abs(turned, out=turned)  # (T,) swept angle at each point, rad
     del turned
     total = angle[last]
-    w = _pick(p, k[owner])
+    w = pts_xyz.pick(k[owner])
     with np.errstate(invalid="ignore", divide="ignore"):
         pred = w[first][owner] + (w[last] - w[first])[owner] * angle / total[owner]
     pred -= w
@@ -249,7 +272,8 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         order = np.lexsort((i0, pa))
         i0, i1, pa = i0[order], i1[order], pa[order]
         sweep = angle[i1] - angle[i0]
-    ok = _rounded_arcs_ok(p[i0], p[i1], center[pa], dec, ka[pa], kb[pa], sweep, ccw[pa])
+    ok = _rounded_arcs_ok(pts_xyz.rows(i0), pts_xyz.rows(i1), center[pa], dec, ka[pa],
+                          kb[pa], sweep, ccw[pa])
     arc_ok = np.ones(a_count, bool)
     arc_ok[pa[~ok]] = False
     take = arc_ok[pa]
