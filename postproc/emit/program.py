@@ -21,7 +21,7 @@ from postproc.emit.setup import OutputSetup, resolve_setup
 from postproc.emit.transitions import unmark
 from postproc.emit.workplane import apply_work_planes
 from postproc.kinematics.records import JointPath
-from postproc.parse.records import Toolpath
+from postproc.parse.records import Toolpath, arc_table
 
 
 @dataclass
@@ -582,7 +582,7 @@ def _report_arcs(setup: OutputSetup, table: MotionTable, toolpath: Toolpath,
     blocks = int(np.count_nonzero(table.arc))
     ends = np.zeros(len(toolpath) + 1, dtype=bool)
     ends[table.src[table.arc > 0]] = True
-    written = sum(1 for a in toolpath.arcs if ends[a.end_index])
+    written = int(np.count_nonzero(ends[arc_table(toolpath.arcs).end_index]))
     left = len(toolpath.arcs) - written
     diag.note(f"{written} of {len(toolpath.arcs)} CL arcs written as {blocks} circular "
               "blocks" + (f"; {left} as points (rotary axes moving, plane not principal or "
