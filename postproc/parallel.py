@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # imported where a pool is made (~10 ms a start that needs none)
+    from concurrent.futures import ThreadPoolExecutor
 
 MIN_ROWS_PER_THREAD = 65_536  # below this, a thread costs more than it saves
 _POOLS: dict[str, tuple[int, ThreadPoolExecutor]] = {}  # name -> (pid, pool)
@@ -24,6 +27,8 @@ def thread_pool(name: str, workers: int) -> ThreadPoolExecutor:
     process (a pool inherited through ``fork`` has no threads and would never run)."""
     found = _POOLS.get(name)
     if found is None or found[0] != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
         found = _POOLS[name] = (os.getpid(), ThreadPoolExecutor(
             max_workers=workers, thread_name_prefix=f"postproc-{name}"))
     return found[1]

@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from postproc.emit.geometry import joints_for_tip
-from postproc.emit.readback import ReadBack, expand_arcs
 from postproc.parse import records as rec
 from postproc.parse.records import MoveKind, Toolpath
+
+if TYPE_CHECKING:  # the program reader is imported where a program is read back
+    from postproc.emit.readback import ReadBack
 
 MARGIN = 1.1
 ARC_FACTOR = 3.0  # points of a circular block: start, end and centre words each rounded
@@ -377,6 +380,8 @@ def program_deviation(machine, readback: ReadBack, toolpath: Toolpath, pose,
     the nominal FK the controller's TCP function inverts (default: ``pose``). Blocks in a
     tilted work plane are checked with the plane's nominal pose."""
     nominal_pose = nominal_pose or pose
+    from postproc.emit.readback import expand_arcs
+
     readback = expand_arcs(readback)  # circular blocks as points along their arcs
     rotary = np.array(readback.rotary, dtype=bool)
     in_plane = (np.all(np.isfinite(readback.plane_tip), axis=1)
