@@ -175,7 +175,7 @@ class ArcMoves:
         lines = np.full(k, s.line, dtype=np.int32)
         lines[-1] = goto_line
         start_index = self.count
-        self._append(pts, axes, np.full(k, self.feed), np.full(k, rec.MoveKind.ARC, np.uint8),
+        self._append(pts, axes, np.full(k, self.feed), np.full(k, int(rec.MoveKind.ARC), np.uint8),
                      lines)
         self.arcs.extend(records(np.array([start_index])))
 

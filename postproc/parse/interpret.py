@@ -24,6 +24,10 @@ from postproc.parse.modal import (  # noqa: F401  (LineError: re-exported)
     ModalStatements,
 )
 
+# the move kinds as plain ints for numpy: an IntEnum scalar makes numpy fill or compare
+# through int64 (4-15x slower per call; the same values)
+_RAPID, _FEED, _ARC, _CYCLE = (int(k) for k in (rec.MoveKind.RAPID, rec.MoveKind.FEED,
+                                                rec.MoveKind.ARC, rec.MoveKind.CYCLE))
 
 class Interpreter(ArcMoves, ModalStatements):
     def __init__(self, *, diag: Diagnostics, policy: str, arc_convention: str,
@@ -134,6 +138,8 @@ class Interpreter(ArcMoves, ModalStatements):
     def _check_axes(self, ax: np.ndarray, lines: np.ndarray, first_arg: int) -> np.ndarray:
         """Validate (n, 3) tool axes; returns them (normalised under ``normalize_axes``)."""
         norms = np.sqrt(np.einsum("ij,ij->i", ax, ax))
+        if (np.abs(norms - 1.0) <= AXIS_TOLERANCE).all():
+            return ax  # all unit vectors (a zero or NaN one fails this: the checks below)
         zero = norms < 1e-9
         if zero.any():
             k = int(np.argmax(zero))
@@ -161,9 +167,9 @@ class Interpreter(ArcMoves, ModalStatements):
 
     def _motion_kind(self) -> tuple[int, float]:
         if self.cycle is not None:
-            return rec.MoveKind.CYCLE, (self.cycle_feed if math.isfinite(self.cycle_feed)
+            return _CYCLE, (self.cycle_feed if math.isfinite(self.cycle_feed)
                                         else self.feed)
-        return rec.MoveKind.FEED, self.feed
+        return _FEED, self.feed
 
     def _before_motion(self, line: int, what: str) -> None:
         if self.pending_arc is not None:
@@ -233,7 +239,7 @@ class Interpreter(ArcMoves, ModalStatements):
         kinds = np.full(n, kind, dtype=np.uint8)
         feeds = np.full(n, feed)
         if self.rapid:
-            kinds[0] = rec.MoveKind.RAPID
+            kinds[0] = _RAPID
             self.rapid = False
         first = np.arange(n + 1)  # index of each GOTO row's first move (row n: the end)
         expanded = None
@@ -244,7 +250,7 @@ class Interpreter(ArcMoves, ModalStatements):
         for row, s in inline:
             if isinstance(s, st.Rapid):
                 if row < n:
-                    kinds[row] = rec.MoveKind.RAPID
+                    kinds[row] = _RAPID
                 else:
                     self.rapid = True
             elif isinstance(s, st.Generic | st.Coolnt):
@@ -265,7 +271,7 @@ class Interpreter(ArcMoves, ModalStatements):
             else:
                 self.events.append(rec.Comment(index=self.count + int(first[row]), line=s.line,
                                                text=s.text, source=s.source))
-        rapid = kinds == rec.MoveKind.RAPID
+        rapid = kinds == _RAPID
         feeds[rapid] = math.nan
         if kind == rec.MoveKind.FEED:
             unknown = np.isnan(feeds) & ~rapid
@@ -293,7 +299,7 @@ class Interpreter(ArcMoves, ModalStatements):
         out_pos[on_arc] = pts
         out_axes[on_arc] = pt_axes
         out_kinds = np.repeat(kinds, per_row)
-        out_kinds[on_arc] = rec.MoveKind.ARC
+        out_kinds[on_arc] = _ARC
         out_lines = np.repeat(lines, per_row)
         out_lines[on_arc] = np.repeat(arc_lines, counts)
         out_lines[first[rows] + counts - 1] = lines[rows]
@@ -314,7 +320,7 @@ class Interpreter(ArcMoves, ModalStatements):
         rapid_rows = {r for r, x in inline if isinstance(x, st.Rapid)}
         if (self.cycle is not None or (rows[0] == 0 and self.pos is None)
                 or np.any(np.diff(rows) <= 0) or not arcs.plain.all()
-                or (kinds[rows] == rec.MoveKind.RAPID).any()
+                or (kinds[rows] == _RAPID).any()
                 or (rapid_rows and rapid_rows.intersection(rows.tolist()))):
             raise Fallback
         prev = rows - 1
@@ -383,7 +389,7 @@ class Interpreter(ArcMoves, ModalStatements):
         self.rapid = False
         if self.pending_pr is not None:
             self._resolve_feed()
-        self._append(pos, axes, np.array([math.nan]), np.array([rec.MoveKind.RAPID], np.uint8),
+        self._append(pos, axes, np.array([math.nan]), np.array([_RAPID], np.uint8),
                      np.array([s.line], np.int32))
 
     def rapid_(self, s: st.Rapid) -> None:
