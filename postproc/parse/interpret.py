@@ -29,6 +29,7 @@ from postproc.parse.modal import (  # noqa: F401  (LineError: re-exported)
 _RAPID, _FEED, _ARC, _CYCLE = (int(k) for k in (rec.MoveKind.RAPID, rec.MoveKind.FEED,
                                                 rec.MoveKind.ARC, rec.MoveKind.CYCLE))
 
+
 class Interpreter(ArcMoves, ModalStatements):
     def __init__(self, *, diag: Diagnostics, policy: str, arc_convention: str,
                  normalize_axes: bool, chord_tolerance: float, cam_system: str | None,
