@@ -42,10 +42,10 @@ _SETTINGS = dict(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-app = typer.Typer(**_SETTINGS)
+_app = typer.Typer(**_SETTINGS)  # ``app``: this with every command (see __getattr__)
 
 
-@app.command()
+@_app.command()
 @user_errors
 def run(
     cl_file: Annotated[Path, typer.Argument(help="APT/CL cutter-location file")],
@@ -86,7 +86,7 @@ def run(
         print(summary.format(), file=sys.stderr)
 
 
-@app.command()
+@_app.command()
 @user_errors
 def batch(
     cl_files: Annotated[list[str], typer.Argument(help="APT/CL files or globs ('cl/**/*.cls')")],
@@ -152,24 +152,37 @@ def batch(
 
 
 def _register_subcommands() -> None:
+    """The other commands and command groups, on ``_app`` (their modules are imported
+    here: a ``postproc run`` parsed by :func:`_alone` needs none of them)."""
     from postproc.compensate import cli as compensate_cli
     from postproc.emit import cli as emit_cli
     from postproc.machine import cli as machine_cli
 
-    app.add_typer(machine_cli.app, name="machines")
-    app.add_typer(compensate_cli.errors_app, name="errors")
-    app.command("study")(user_errors(compensate_cli.study))
-    app.command("verify")(user_errors(emit_cli.verify))
+    _app.add_typer(machine_cli.app, name="machines")
+    _app.add_typer(compensate_cli.errors_app, name="errors")
+    _app.command("study")(user_errors(compensate_cli.study))
+    _app.command("verify")(user_errors(emit_cli.verify))
     from postproc.calibrate import cli as calibrate_cli
     from postproc.report import cli as report_cli
     from postproc.ui import cli as ui_cli
 
-    app.add_typer(calibrate_cli.calibrate_app, name="calibrate")
-    app.command("report")(user_errors(report_cli.report))
-    app.command("ui")(user_errors(ui_cli.ui))
+    _app.add_typer(calibrate_cli.calibrate_app, name="calibrate")
+    _app.command("report")(user_errors(report_cli.report))
+    _app.command("ui")(user_errors(ui_cli.ui))
 
 
-_register_subcommands()
+def _full_app() -> typer.Typer:
+    """``_app`` with every command, registered on first use (``app``)."""
+    if "app" not in globals():
+        _register_subcommands()
+        globals()["app"] = _app
+    return _app
+
+
+def __getattr__(name: str):
+    if name == "app":  # ``from postproc.cli import app``: the whole command line
+        return _full_app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 #: commands whose runs are parsed by an app holding that command alone (see main)
@@ -180,7 +193,7 @@ def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] in _ALONE:
         _alone(sys.argv[1])()
         return
-    app()
+    _full_app()()
 
 
 def _alone(name: str) -> typer.Typer:
@@ -188,7 +201,7 @@ def _alone(name: str) -> typer.Typer:
     parses and runs the same, without building the click commands of all the others
     (~20 ms of every start). A callback keeps it a group, so ``run`` stays a word."""
     one = typer.Typer(**_SETTINGS)
-    one.registered_commands = [c for c in app.registered_commands
+    one.registered_commands = [c for c in _app.registered_commands
                                if (c.name or c.callback.__name__) == name]
 
     @one.callback()
