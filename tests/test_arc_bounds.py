@@ -65,3 +65,27 @@ def test_arc_table_is_the_records():
     assert table.start_index.tolist() == [a.start_index for a in arcs]
     assert table.end_index.tolist() == [a.end_index for a in arcs]
     assert arc_table(()).center.shape == (0, 3)
+
+
+def test_envelope_keeps_the_stacked_reductions_zero():
+    """An extreme at 0 with +0.0 and -0.0 among the points: the envelope keeps the zero
+    the stacked reduction (feed points, then their predecessors) keeps."""
+    from postproc.emit.verify import safe_envelope
+    from postproc.parse.records import MoveKind, Toolpath
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        n = 40
+        p = rng.uniform(0.0, 5.0, (n, 3))
+        p[rng.integers(0, n, 6), 0] = 0.0
+        p[rng.integers(0, n, 6), 0] = -0.0
+        p[rng.integers(0, n, 6), 2] = -0.0
+        kinds = np.where(rng.random(n) < 0.2, MoveKind.RAPID, MoveKind.FEED).astype(np.uint8)
+        kinds[1] = MoveKind.FEED
+        tp = Toolpath("t.cls", p, np.tile([0.0, 0.0, 1.0], (n, 1)), np.full(n, 100.0), kinds,
+                      np.arange(1, n + 1, dtype=np.int32))
+        feed = np.flatnonzero(kinds == MoveKind.FEED)
+        stacked = np.vstack([p[feed], p[feed[feed > 0] - 1]])
+        env = safe_envelope(tp)
+        assert np.array_equal(env.lo.view(np.int64), stacked.min(axis=0).view(np.int64))
+        assert np.array_equal(env.hi.view(np.int64), stacked.max(axis=0).view(np.int64))

@@ -500,18 +500,26 @@ def safe_envelope(toolpath: Toolpath) -> Envelope | None:
     feed = (kinds == MoveKind.FEED) | (kinds == MoveKind.ARC)
     ends = feed.copy()  # feed moves and the points they start from
     ends[:-1] |= feed[1:]
-    parts = [p[ends].reshape(-1, 3)]
-    for hole, k, depth, rapto, _clear in _holes(toolpath):  # feed from RAPTO to the depth
-        parts.append(np.vstack([hole + rapto * k, hole - depth * k]).reshape(-1, 3))
+    holes = [np.vstack([hole + rapto * k, hole - depth * k]).reshape(-1, 3)
+             for hole, k, depth, rapto, _clear in _holes(toolpath)]  # RAPTO to the depth
+    parts = [p[ends].reshape(-1, 3), *holes]
+    arcs = []
     if toolpath.arcs:  # only arcs that may reach out of the box of the points so far
         got = _arc_rows(toolpath, 1e-5, inside=_extremes(parts))
         if got is not None:  # their points (the starts are feed-move starts, in pts)
-            p, _k, s, e, center, axis, geo, counts = got
-            points = _arc_points(center, axis, geo, p[e], counts)
-            parts.append(_predecessors(points, p[s], counts))
-    box = _extremes(parts)
+            q, _k, s, e, center, axis, geo, counts = got
+            points = _arc_points(center, axis, geo, q[e], counts)
+            arcs = [_predecessors(points, q[s], counts)]
+    box = _extremes(parts + arcs)
     if box is None:
         return None
+    if not (box[0].all() and box[1].all()):
+        # an extreme at 0: which zero (+0.0 or -0.0) the reduction keeps depends on the
+        # order it sees them in; that of the stacked points, as it always was
+        feed_at = np.flatnonzero(feed)
+        stacked = np.vstack([x.reshape(-1, 3) for x in (p[feed_at], p[feed_at[feed_at > 0] - 1],
+                                                        *holes, *arcs)])
+        box = stacked.min(axis=0), stacked.max(axis=0)
     r = _tool_radius(toolpath)
     return Envelope(box[0] - r, box[1] + np.array([r, r, 0.0]), r)
 
