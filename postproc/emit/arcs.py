@@ -34,8 +34,9 @@ import numpy as np
 from postproc.emit.geometry import linear_jacobian
 from postproc.emit.numfmt import fixed_point
 from postproc.emit.setup import OutputSetup
+from postproc.intsets import unique_ints
 from postproc.kinematics.records import JointPath
-from postproc.parse.records import MoveKind, Toolpath
+from postproc.parse.records import MoveKind, Toolpath, arc_table
 
 PLANE_TOL = 1e-6  # mm: tilt of the arc normal from the principal axis, times the radius
 RIGID_TOL = 1e-9  # |J^T J - I| of the tip map with the rotary axes held
@@ -60,6 +61,36 @@ class ArcPieces:
 
     def __len__(self) -> int:
         return int(self.start.size)
+
+
+class _PointXYZ:
+    """The program's X Y Z (3 columns ``lin`` of ``values`` (N, k)) of the arcs' points
+    (CL indices ``idx`` (T,)), read from ``values`` where they are asked for; the (T, 3)
+    table itself is made only when points are set (in tilted work planes)."""
+
+    def __init__(self, values: np.ndarray, lin: np.ndarray, idx: np.ndarray) -> None:
+        whole = values.shape[1] == 3 and np.array_equal(lin, np.arange(3))
+        self.xyz = np.ascontiguousarray(values if whole else values[:, lin])  # (N, 3)
+        self.idx = idx
+        self.table: np.ndarray | None = None  # (T, 3) once a point is set
+
+    def set(self, points: np.ndarray, xyz: np.ndarray) -> None:
+        if self.table is None:
+            self.table = self.xyz[self.idx]
+        self.table[points] = xyz
+
+    def rows(self, points: np.ndarray) -> np.ndarray:
+        """(len(points), 3) X Y Z of the points at flat indices ``points``."""
+        if self.table is not None:
+            return self.table[points]
+        return self.xyz[self.idx[points]]
+
+    def pick(self, cols: np.ndarray) -> np.ndarray:
+        """(T,) column ``cols[t]`` of every point ``t`` (a gather on the flat array, which
+        numpy does faster than the two-index form)."""
+        if self.table is not None:
+            return self.table.reshape(-1)[np.arange(cols.size) * 3 + cols]
+        return self.xyz.reshape(-1)[self.idx * 3 + cols]
 
 
 def _empty() -> ArcPieces:
@@ -89,43 +120,55 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     lin = np.array([letters.index(c) for c in "XYZ"])
     dec = np.array([setup.decimals[j] for j in lin])
     half = 0.5 * 10.0 ** -float(dec.min())  # half the coarsest linear digit, mm
-    start = np.array([a.start_index - 1 for a in arcs], dtype=np.int64)
-    end = np.array([a.end_index for a in arcs], dtype=np.int64)
+    table = arc_table(arcs)
+    start = table.start_index - 1
+    end = table.end_index
     keep = (start >= 0) & (end > start) & (end < n_moves)
     sel = np.flatnonzero(keep)
     if sel.size == 0:
         return _empty(), len(arcs)
     start, end = start[sel], end[sel]
-    center_w = np.array([arcs[i].center for i in sel], dtype=float)
-    axis_w = np.array([arcs[i].axis for i in sel], dtype=float)
+    center_w = table.center[sel]
+    axis_w = table.axis[sel]
     a_count = sel.size
     count = end - start + 1
     owner = np.repeat(np.arange(a_count), count)  # (T,) arc of each point
     first = np.cumsum(count) - count  # (A,) flat index of each arc's start point
     last = first + count - 1
     flat = np.arange(owner.size)
-    idx = start[owner] + (flat - first[owner])  # (T,) CL index of each point
-    interior = flat != first[owner]
+    at_start = first[owner]  # (T,) flat index of each point's arc start
+    idx = flat - at_start
+    idx += start[owner]  # (T,) CL index of each point
+    interior = flat != at_start
+    del flat, at_start  # (T,) temporaries go as soon as they are used (peak memory)
 
     def any_per_arc(mask):
         return np.bincount(owner, weights=mask, minlength=a_count) > 0
 
     kinds = np.asarray(toolpath.kinds)
     reconf = np.asarray(joints.reconfigure, dtype=bool)
-    bad_point = interior & ((kinds[idx] != MoveKind.ARC) | reconf[idx])
+    bad_point = kinds[idx] != MoveKind.ARC
+    bad_point |= reconf[idx]
+    bad_point &= interior
+    del interior
     for j in np.flatnonzero(rotary):  # the rotary words do not change
         col = fixed_point(values[:, j], setup.decimals[j])
         bad_point |= col[idx] != col[start[owner]]
-    plane_id = np.full(n_moves, -1, dtype=np.int64)
-    for f, (lo, hi, _) in enumerate(frames):
-        plane_id[lo : hi + 1] = f
-    pid = plane_id[idx]
-    bad_point |= pid != pid[first[owner]]
+    pid = None  # (T,) work plane of each point (-1: none), with frames only
+    pid_first = np.full(a_count, -1, dtype=np.int64)  # ... of each arc's start point
+    if frames:
+        plane_id = np.full(n_moves, -1, dtype=np.int64)
+        for f, (lo, hi, _) in enumerate(frames):
+            plane_id[lo : hi + 1] = f
+        pid = plane_id[idx]
+        pid_first = pid[first]
+        bad_point |= pid != pid_first[owner]
     bad = any_per_arc(bad_point)
+    del bad_point
 
     # --- the affine map workpiece -> program X Y Z of each arc -------------------------
     positions = np.asarray(toolpath.positions, float)
-    p = np.asarray(values, float)[idx][:, lin]  # (T, 3) program X Y Z of every point
+    pts_xyz = _PointXYZ(np.asarray(values, float), lin, idx)  # program X Y Z of the points
     if setup.tcp:  # X Y Z are the tip itself
         tips0 = positions[start]
         maps = np.repeat(np.eye(3)[None], a_count, axis=0)
@@ -135,18 +178,18 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         gram = np.einsum("aji,ajk->aik", jac, jac)
         rigid = np.abs(gram - np.eye(3)[None]).max(axis=(1, 2)) <= RIGID_TOL
         maps = np.transpose(jac, (0, 2, 1))  # the inverse of an orthogonal map
-        in_frame = pid[first] >= 0
+        in_frame = pid_first >= 0
         bad |= ~rigid & ~in_frame
     if frames:  # in a tilted work plane: X Y Z = R^T tip
         stack = np.array([f[2] for f in frames], dtype=float)  # (F, 3, 3)
-        arc_plane = pid[first]
+        arc_plane = pid_first
         tilted = np.flatnonzero(arc_plane >= 0)
         maps[tilted] = np.transpose(stack[arc_plane[tilted]], (0, 2, 1))
         tips0[tilted] = positions[start[tilted]]
         pts = np.flatnonzero(pid >= 0)
-        p[pts] = np.einsum("ti,tij->tj", positions[idx[pts]], stack[pid[pts]])
+        pts_xyz.set(pts, np.einsum("ti,tij->tj", positions[idx[pts]], stack[pid[pts]]))
     normal = np.einsum("aij,aj->ai", maps, axis_w)
-    center = p[first] + np.einsum("aij,aj->ai", maps, center_w - tips0)
+    center = pts_xyz.rows(first) + np.einsum("aij,aj->ai", maps, center_w - tips0)
     k = np.argmax(np.abs(normal), axis=1)
     bad |= ~np.isin(k, np.array(setup.arc_normals, dtype=np.int64))
     along = np.take_along_axis(normal, k[:, None], axis=1)[:, 0]
@@ -154,15 +197,20 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
 
     # --- circle and helix in the plane ----------------------------------------------
     ka, kb = _FIRST[k], _SECOND[k]
-    u = p[flat, ka[owner]] - center[owner, ka[owner]]
-    v = p[flat, kb[owner]] - center[owner, kb[owner]]
+    rows = np.arange(a_count)
+    u = pts_xyz.pick(ka[owner]) - center[rows, ka][owner]
+    v = pts_xyz.pick(kb[owner]) - center[rows, kb][owner]
     radius = np.hypot(u, v)
     r0 = radius[first]
     bad |= (r0 <= 10 * half) | (tilt * r0 > PLANE_TOL)
-    bad |= np.maximum.reduceat(np.abs(radius - r0[owner]), first) > half
+    radius -= r0[owner]
+    bad |= np.maximum.reduceat(np.abs(radius, out=radius), first) > half
+    del radius
     theta = np.arctan2(v, u)
+    del u, v
     step = np.zeros(owner.size)
     step[1:] = (theta[1:] - theta[:-1] + np.pi) % (2 * np.pi) - np.pi
+    del theta
     step[first] = 0.0
     turned = np.cumsum(step)
     turned -= turned[first][owner]  # signed angle from each arc's start
@@ -170,12 +218,16 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     ccw = np.bincount(owner, weights=step > 0, minlength=a_count) == inner
     cw = np.bincount(owner, weights=step < 0, minlength=a_count) == inner
     bad |= ~(ccw | cw) | (inner == 0)
-    angle = np.abs(turned)  # (T,) swept angle at each point, rad
+    del step
+    angle = np.abs(turned, out=turned)  # (T,) swept angle at each point, rad
+    del turned
     total = angle[last]
-    w = p[flat, k[owner]]
+    w = pts_xyz.pick(k[owner])
     with np.errstate(invalid="ignore", divide="ignore"):
         pred = w[first][owner] + (w[last] - w[first])[owner] * angle / total[owner]
-    bad |= ~(np.maximum.reduceat(np.abs(w - pred), first) <= half)
+    pred -= w
+    bad |= ~(np.maximum.reduceat(np.abs(pred, out=pred), first) <= half)
+    del pred
     good = np.flatnonzero(~bad)
     refused = len(arcs) - good.size
     if good.size == 0:
@@ -202,7 +254,7 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
     i0, i1, pa = ends[:-1][seg], ends[1:][seg], arc_of[:-1][seg]
     sweep = angle[i1] - angle[i0]
     piece_bad = (i1 <= i0) | (sweep > limit)
-    redo = np.unique(pa[piece_bad])
+    redo = unique_ints(pa[piece_bad])
     if redo.size:  # equal shares do not fit: cut these arcs one by one
         keep_piece = ~np.isin(pa, redo)
         i0, i1, pa = i0[keep_piece], i1[keep_piece], pa[keep_piece]
@@ -220,12 +272,13 @@ def arc_pieces(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPat
         order = np.lexsort((i0, pa))
         i0, i1, pa = i0[order], i1[order], pa[order]
         sweep = angle[i1] - angle[i0]
-    ok = _rounded_arcs_ok(p[i0], p[i1], center[pa], dec, ka[pa], kb[pa], sweep, ccw[pa])
+    ok = _rounded_arcs_ok(pts_xyz.rows(i0), pts_xyz.rows(i1), center[pa], dec, ka[pa],
+                          kb[pa], sweep, ccw[pa])
     arc_ok = np.ones(a_count, bool)
     arc_ok[pa[~ok]] = False
     take = arc_ok[pa]
     i0, i1, pa, sweep = i0[take], i1[take], pa[take], sweep[take]
-    refused = len(arcs) - np.unique(pa).size
+    refused = len(arcs) - unique_ints(pa).size
     dw = w[i1] - w[i0]
     return ArcPieces(idx[i0], idx[i1], k[pa].astype(np.int8), ccw[pa], center[pa],
                      np.hypot(r0[pa] * sweep, dw), sweep), refused

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from postproc.diagnostics import Location, UserError
+from postproc.intsets import unique_ints
 from postproc.machine.model import MAX_COORDINATE
 from postproc.parse import records as rec
 from postproc.parse.records import Toolpath
@@ -82,14 +83,28 @@ def check_toolpath(toolpath: Toolpath, machine) -> None:
             _text(event.text, where)
         elif isinstance(event, rec.Passthrough):
             _text(event.raw, where)
-    for arc in toolpath.arcs:  # a centre far off is a typo the arc words would carry
-        where = Location(toolpath.source, arc.line, 1)
-        for name, value in zip("XYZ", arc.center, strict=True):
-            _in_range(value, -MAX_COORDINATE, MAX_COORDINATE, f"arc centre {name}", "mm", "",
-                      where)
-        _in_range(arc.radius, 0.0, MAX_COORDINATE, "arc radius", "mm", "", where)
+    _arc_words(toolpath.arcs, toolpath.source)
     if toolpath.part_name is not None:
         _text(toolpath.part_name, Location(toolpath.source, 1, 1))
+
+
+def _arc_words(arcs: tuple[rec.Arc, ...], source: str) -> None:
+    """Refuse the first arc whose centre or radius is out of range (a centre far off is a
+    typo the arc words would carry): all arcs checked at once, the first bad one again
+    on its own for the message."""
+    if not arcs:
+        return
+    table = rec.arc_table(arcs)
+    ok = (np.all(np.abs(table.center) <= MAX_COORDINATE, axis=1) & (table.radius >= 0.0)
+          & (table.radius <= MAX_COORDINATE))  # NaN fails every comparison
+    if ok.all():
+        return
+    arc = arcs[int(np.argmax(~ok))]
+    where = Location(source, arc.line, 1)
+    for name, value in zip("XYZ", arc.center, strict=True):
+        _in_range(value, -MAX_COORDINATE, MAX_COORDINATE, f"arc centre {name}", "mm", "",
+                  where)
+    _in_range(arc.radius, 0.0, MAX_COORDINATE, "arc radius", "mm", "", where)
 
 
 def _in_range(value: float, low: float, high: float, what: str, unit: str, field: str,
@@ -230,7 +245,7 @@ def _lines_with(body: bytearray, newlines: np.ndarray, keys: tuple[bytes, ...]
         return []
     if newlines.size == 0:  # one line
         return [(0, len(body))]
-    rows = np.unique(np.searchsorted(newlines, hits))
+    rows = unique_ints(np.searchsorted(newlines, hits))
     starts = np.where(rows > 0, newlines[np.maximum(rows - 1, 0)] + 1, 0)
     ends = np.where(rows < newlines.size, newlines[np.minimum(rows, newlines.size - 1)],
                     len(body))
@@ -525,7 +540,7 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
             out.append(Violation(int(row[i]) + 1, -int(i) - 1, what(i)))
 
     # dwell words: the F (Sinumerik) or P (Fanuc ms, LinuxCNC s) of a G4 block
-    g4_rows = np.unique(row[char["G"] & (values == 4)])
+    g4_rows = unique_ints(row[char["G"] & (values == 4)])
     in_g4 = np.isin(row, g4_rows)
     dwell_letter = {"sinumerik": "F", "fanuc": "P", "linuxcnc": "P"}.get(ctrl.dialect)
     scale = 1e-3 if ctrl.dialect == "fanuc" else 1.0
