@@ -175,8 +175,28 @@ def _full_app() -> typer.Typer:
     """``_app`` with every command, registered on first use (``app``)."""
     if "app" not in globals():
         _register_subcommands()
+        _set_short_helps(_app)
         globals()["app"] = _app
     return _app
+
+
+def _set_short_helps(app: typer.Typer) -> None:
+    """Every command of ``app`` and its groups without a short help gets its docstring's
+    first sentence (:func:`short_help`) for the ``--help`` lists."""
+    for command in app.registered_commands:
+        if command.short_help is None and command.callback is not None:
+            command.short_help = short_help(command.callback.__doc__ or "")
+    for group in app.registered_groups:
+        if group.typer_instance is not None:
+            _set_short_helps(group.typer_instance)
+
+
+def short_help(doc: str) -> str:
+    """The first sentence of a command's docstring on one line, for ``postproc --help``'s
+    list (the docstring's own line breaks would show there)."""
+    first = " ".join(doc.strip().split("\n\n")[0].split()).replace("``", "'")
+    end = first.find(". ")
+    return first if end < 0 else first[:end + 1]
 
 
 def __getattr__(name: str):

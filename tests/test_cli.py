@@ -135,3 +135,25 @@ def test_a_run_too_large_for_the_memory_available_is_warned_of(monkeypatch):
     pipeline.warn_memory(10_000_000, "unknown.cls", quiet)
     pipeline.warn_memory(1_000, "small.cls", quiet)
     assert quiet.messages == []
+
+
+def test_help_lists_give_each_command_its_first_sentence():
+    """``postproc --help`` lists every command with the first sentence of its docstring
+    (the docstring's own line breaks, which rich would keep, are joined)."""
+    from typer.testing import CliRunner
+
+    from postproc.cli import app, short_help
+
+    assert short_help("Do this for\n    ``postproc run``. Then that.\n\nMore.") == (
+        "Do this for 'postproc run'.")
+    lines = CliRunner().invoke(app, ["--help"]).output.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("│ batch "))
+    entry = [lines[start][len("│ batch "):]]
+    for line in lines[start + 1:]:  # the entry's wrapped lines: blank under the name
+        if not line.startswith("│           "):
+            break
+        entry.append(line)
+    text = " ".join(part.strip(" │") for part in entry)
+    assert text == ("Post-process many CL files for one machine into OUT_DIR (one program "
+                    "each, named after the CL file with the dialect's extension), in "
+                    "parallel.")
