@@ -191,3 +191,25 @@ def test_linearisation_rounds_solving_only_inserted_poses_equal_whole_solves(nam
         # first axis): their rough paths' rounds go through the stretches
         if name in ("hermle-c42", "paper-sim", "xyzac-trt", "xyzbc-trt", "dmu-65-monoblock"):
             assert taken["stretches"]
+
+
+def test_spliced_puts_rows_in_as_a_gather_would():
+    """The block splice of refined arrays equals the gather it replaces, on any axis."""
+    from postproc.kinematics.linearize import spliced
+
+    rng = np.random.default_rng(3)
+    old = rng.normal(size=(2, 40, 3))
+    before = np.array([0, 5, 6, 39])
+    counts = np.array([2, 1, 3, 1])
+    rows = rng.normal(size=(2, int(counts.sum()), 3))
+    got = spliced(old, before, counts, rows, axis=1)
+    pieces = np.ones(40, dtype=np.int64)
+    pieces[before] += counts
+    new_index = np.cumsum(pieces) - 1
+    expected = np.empty((2, 40 + int(counts.sum()), 3))
+    expected[:, new_index] = old
+    inserted = np.ones(expected.shape[1], dtype=bool)
+    inserted[new_index] = False
+    expected[:, inserted] = rows
+    assert np.array_equal(got, expected)
+    assert np.array_equal(spliced(old[0], before, counts, rows[0]), expected[0])

@@ -232,22 +232,40 @@ def subdivide(toolpath: Toolpath, pieces: np.ndarray) -> tuple[Toolpath, np.ndar
     pieces = np.maximum(pieces.astype(np.int64), 1)
     new_index = np.cumsum(pieces) - 1  # old pose i lands here
     total = int(new_index[-1]) + 1
-    owner = np.repeat(np.arange(n), pieces)  # which old move each new pose belongs to
-    step = np.arange(total) - np.repeat(new_index - pieces + 1, pieces)  # 0..pieces-1
-    frac = (step + 1) / pieces[owner]  # 1 for the original pose itself
-    positions = toolpath.positions[owner]  # the original poses keep their values
-    axes = toolpath.axes[owner]
-    inserted = np.flatnonzero(frac != 1.0)
-    if inserted.size:  # the poses put in: on the segment (position), by slerp (axis)
-        at, f = owner[inserted], frac[inserted]
-        prev = np.maximum(at - 1, 0)
-        p0, p1 = toolpath.positions[prev], toolpath.positions[at]
-        positions[inserted] = p0 + f[:, None] * (p1 - p0)
-        axes[inserted] = slerp(toolpath.axes[prev], toolpath.axes[at], f)
+    split = np.flatnonzero(pieces > 1)
+    if split.size <= SPLICE_MAX_MOVES:  # few moves split: the arrays put together in blocks
+        counts = pieces[split] - 1
+        at = np.repeat(split, counts)  # the old move each inserted pose is in
+        step = np.arange(at.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        f = (step + 1) / pieces[at]  # 0 < f < 1, as below
+        p0, p1 = toolpath.positions[np.maximum(at - 1, 0)], toolpath.positions[at]
+
+        def put(old: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            return spliced(old, split, counts, rows)
+
+        positions = put(toolpath.positions, p0 + f[:, None] * (p1 - p0))
+        axes = put(toolpath.axes, slerp(toolpath.axes[np.maximum(at - 1, 0)],
+                                        toolpath.axes[at], f))
+        feeds, kinds, lines = (put(a, a[at]) for a in
+                               (toolpath.feeds, toolpath.kinds, toolpath.lines))
+    else:
+        owner = np.repeat(np.arange(n), pieces)  # which old move each new pose belongs to
+        step = np.arange(total) - np.repeat(new_index - pieces + 1, pieces)  # 0..pieces-1
+        frac = (step + 1) / pieces[owner]  # 1 for the original pose itself
+        positions = toolpath.positions[owner]  # the original poses keep their values
+        axes = toolpath.axes[owner]
+        inserted = np.flatnonzero(frac != 1.0)
+        if inserted.size:  # the poses put in: on the segment (position), by slerp (axis)
+            at, f = owner[inserted], frac[inserted]
+            prev = np.maximum(at - 1, 0)
+            p0, p1 = toolpath.positions[prev], toolpath.positions[at]
+            positions[inserted] = p0 + f[:, None] * (p1 - p0)
+            axes[inserted] = slerp(toolpath.axes[prev], toolpath.axes[at], f)
+        feeds, kinds, lines = toolpath.feeds[owner], toolpath.kinds[owner], toolpath.lines[owner]
 
     def remap(event):
         index = int(new_index[event.index] - pieces[event.index] + 1) if event.index < n else total
-        return dataclasses.replace(event, index=index)
+        return event if index == event.index else dataclasses.replace(event, index=index)
 
     def remap_arc(arc: Arc) -> Arc:
         start = int(new_index[arc.start_index] - pieces[arc.start_index] + 1)
@@ -257,13 +275,31 @@ def subdivide(toolpath: Toolpath, pieces: np.ndarray) -> tuple[Toolpath, np.ndar
         toolpath,
         positions=positions,
         axes=axes,
-        feeds=toolpath.feeds[owner],
-        kinds=toolpath.kinds[owner],
-        lines=toolpath.lines[owner],
+        feeds=feeds,
+        kinds=kinds,
+        lines=lines,
         events=tuple(remap(e) for e in toolpath.events),
         arcs=tuple(remap_arc(a) for a in toolpath.arcs),
     )
     return refined, new_index
+
+
+SPLICE_MAX_MOVES = 4096  # up to this many split moves, refined arrays are put in blocks
+
+
+def spliced(old: np.ndarray, before: np.ndarray, counts: np.ndarray, rows: np.ndarray,
+            axis: int = 0) -> np.ndarray:
+    """``old`` with ``rows`` put in along ``axis``: ``counts[j]`` of them (in order) before
+    old row ``before[j]`` (increasing), as one concatenation of blocks (the same values as
+    a gather, at copying speed when the blocks are few)."""
+    parts, start, r = [], 0, 0
+    take = (slice(None),) * axis
+    for b, c in zip(before.tolist(), counts.tolist(), strict=True):
+        parts.append(old[take + (slice(start, b),)])
+        parts.append(rows[take + (slice(r, r + c),)])
+        start, r = b, r + c
+    parts.append(old[take + (slice(start, None),)])
+    return np.concatenate(parts, axis=axis)
 
 
 def refined_solutions(machine, toolpath: Toolpath, new_index: np.ndarray, previous):
@@ -278,7 +314,17 @@ def refined_solutions(machine, toolpath: Toolpath, new_index: np.ndarray, previo
     inserted = np.ones(len(toolpath), dtype=bool)
     inserted[new_index] = False
     new = np.flatnonzero(inserted)
-    return previous.placed(len(toolpath), new_index, rotary_solutions(machine, axes[new]), new)
+    solved = rotary_solutions(machine, axes[new])
+    counts = np.diff(new_index, prepend=-1) - 1  # poses put in before each old one
+    before = np.flatnonzero(counts)
+    if before.size > SPLICE_MAX_MOVES:
+        return previous.placed(len(toolpath), new_index, solved, new)
+    from postproc.kinematics.inverse import RotarySolutions
+
+    c = counts[before]
+    return RotarySolutions(spliced(previous.theta, before, c, solved.theta, axis=1),
+                           spliced(previous.singular, before, c, solved.singular),
+                           spliced(previous.miss, before, c, solved.miss))
 
 
 def solved_solutions(joints: JointPath):
