@@ -33,3 +33,17 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subpro
         [sys.executable, "-m", "postproc", *args],
         capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env,
     )
+
+
+def calibration_truth(machine, tmp_path: Path, seed: int, components: bool):
+    """For the calibrate CLI tests: the acceptance's sphere site of ``machine`` (a list,
+    mm) and the same as the ``--sphere X,Y,Z`` text, and a true error map
+    (``acceptance.truth_map``: raw grade, with or without its component tables) written
+    to ``tmp_path / "truth.csv"``. Returns (site, sphere text, truth path)."""
+    from postproc.calibrate.acceptance import sphere_site, truth_map
+    from postproc.compensate.mapfile import format_error_map
+
+    site = sphere_site(machine)
+    truth = tmp_path / "truth.csv"
+    truth.write_text(format_error_map(truth_map(machine, seed, components), machine))
+    return site, ",".join(f"{v:g}" for v in site), truth

@@ -26,7 +26,7 @@ from postproc.calibrate.simulate import TrueSetup, contact_joints, run_program
 from postproc.diagnostics import UserError
 from postproc.machine import load_machine
 
-from helpers import REPO, run_cli
+from helpers import REPO, calibration_truth, run_cli
 from rs274_support import RS274, run_rs274
 
 POSITIONS = np.radians([[0.0, 0.0], [30.0, 90.0]])
@@ -196,12 +196,7 @@ def test_cli_plan_simulate_fit_check(tmp_path):
     """The whole loop as a user runs it: plan, (simulate), fit, check with an
     independent design, on a location-only truth."""
     m = load_machine("xyzbc-trt")
-    site = sphere_site(m)
-    sphere = ",".join(f"{v:g}" for v in site)
-    truth = tmp_path / "truth.csv"
-    from postproc.compensate.mapfile import format_error_map
-
-    truth.write_text(format_error_map(truth_map(m, 5, False), m))
+    site, sphere, truth = calibration_truth(m, tmp_path, 5, False)
     common = ["--machine", "xyzbc-trt"]
     r = run_cli("calibrate", "plan", *common, "--sphere", sphere, "--sphere-diameter", "25",
                 "--stylus-diameter", "3", "-o", str(tmp_path / "probe.ngc"))
@@ -239,12 +234,7 @@ def test_cli_fit_refuses_a_map_the_model_cannot_explain(tmp_path):
     values are biased (compensating with them can make parts worse). The fit prints its
     report and writes no map, unless --accept-mismatch."""
     m = load_machine("xyzac-trt")
-    site = sphere_site(m)
-    sphere = ",".join(f"{v:g}" for v in site)
-    truth = tmp_path / "truth.csv"
-    from postproc.compensate.mapfile import format_error_map
-
-    truth.write_text(format_error_map(truth_map(m, 0, True), m))  # raw, with components
+    site, sphere, truth = calibration_truth(m, tmp_path, 0, True)  # raw, with components
     common = ["--machine", "xyzac-trt"]
     r = run_cli("calibrate", "plan", *common, "--sphere", sphere, "--sphere-diameter", "25",
                 "--stylus-diameter", "3", "-o", str(tmp_path / "probe.ngc"))
@@ -490,12 +480,7 @@ def test_cli_plan_positions_and_check_per_setup(tmp_path):
     the predicted centres agree with the measured ones to the probe noise; the nominal
     machine is off by the location errors."""
     m = load_machine("dmu-65-monoblock")
-    site = sphere_site(m)
-    sphere = ",".join(f"{v:g}" for v in site)
-    truth = tmp_path / "truth.csv"
-    from postproc.compensate.mapfile import format_error_map
-
-    truth.write_text(format_error_map(truth_map(m, 2, False), m))
+    site, sphere, truth = calibration_truth(m, tmp_path, 2, False)
     common = ["--machine", "dmu-65-monoblock"]
     geometry = ["--sphere-diameter", "25", "--stylus-diameter", "3"]
     r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *geometry,

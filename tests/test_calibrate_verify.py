@@ -23,7 +23,7 @@ from postproc.diagnostics import UserError
 from postproc.emit.simulate import CONTROL, PROBE, simulate_program, tip_pose
 from postproc.machine import load_machine
 
-from helpers import run_cli
+from helpers import calibration_truth, run_cli
 
 SPHERE_D, STYLUS_D = 25.0, 3.0
 
@@ -230,13 +230,9 @@ def test_cli_two_probe_lengths_plan_verify_simulate_fit(tmp_path):
     both result files identifies the spindle squareness that one probe length cannot
     separate."""
     from postproc.calibrate.acceptance import truth_map
-    from postproc.compensate.mapfile import format_error_map
 
     m = load_machine("dmu-65-monoblock")
-    site = sphere_site(m)
-    sphere = ",".join(f"{v:g}" for v in site)
-    truth = tmp_path / "truth.csv"
-    truth.write_text(format_error_map(truth_map(m, 5, False), m))
+    site, sphere, truth = calibration_truth(m, tmp_path, 5, False)
     common = ["--machine", "dmu-65-monoblock"]
     ball = ["--sphere-diameter", "25", "--stylus-diameter", "3"]
     r = run_cli("calibrate", "plan", *common, "--sphere", sphere, *ball, "--probe-length",

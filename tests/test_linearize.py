@@ -107,10 +107,10 @@ def test_slerp_and_distances():
 
 @pytest.mark.parametrize("name", ["hermle-c42", "dmu-65-monoblock"])
 def test_linearize_reuses_the_first_solve_exactly(name):
-    """Linearisation starts from the rotary solutions ``solve_joints`` kept (restoring the
-    second angle it set at singular poses): the refined path is bit for bit the one it
-    gets by solving every pose again. The path starts on the singular direction (0, 0, 1),
-    so the restored rows are exercised."""
+    """Linearisation starts from the rotary solutions ``solve_joints`` kept (their
+    singular poses' second angle is the one that solve set): the refined path is bit for
+    bit the one it gets by solving every pose again. The path starts on the singular
+    direction (0, 0, 1), so kept singular rows are exercised."""
     machine = load_machine(name)
     path = coarse_path()
     diag = Diagnostics(quiet=True)

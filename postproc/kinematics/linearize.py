@@ -328,16 +328,11 @@ def refined_solutions(machine, toolpath: Toolpath, new_index: np.ndarray, previo
 
 
 def solved_solutions(joints: JointPath):
-    """The rotary solutions ``solve_joints`` solved ``joints`` from, as they were before
-    it set the second angle of singular poses (None when it did not keep them)."""
+    """The rotary solutions ``solve_joints`` solved ``joints`` from (None when it did not
+    keep them). Their singular poses' second angle is the one it set; any later solve sets
+    it again, and the other functions here do not read it."""
     kept = joints.meta.get("solved_rows")
-    if kept is None or kept[0].theta.shape[1] != len(joints):
-        return None
-    sol, rows, second = kept
-    if rows is not None:
-        sol = sol.copy()
-        sol.theta[:, rows, 1] = second
-    return sol
+    return kept if kept is not None and kept.theta.shape[1] == len(joints) else None
 
 
 def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnostics):

@@ -140,9 +140,6 @@ def solve_joints(
         if geo.r == 2:
             singular = sol.singular.copy()
             if np.any(singular):
-                if solutions is None:  # kept for linearisation (it solves again, poses put in)
-                    meta["solved_rows"] = (sol, np.flatnonzero(singular),
-                                           theta[:, singular, 1].copy())
                 second = best_second_angle(
                     machine, axes[singular], np.zeros(int(singular.sum())), geo
                 )
@@ -171,7 +168,9 @@ def solve_joints(
         reconfigure = choice.reconfigure
         meta.update(runs=choice.runs, branch=choice.branch)
         if solutions is None:
-            meta.setdefault("solved_rows", (sol, None, None))
+            # kept for linearisation, which solves the path again with poses put in (the
+            # second angle of singular poses, set above, is set again by every solve)
+            meta["solved_rows"] = sol
 
     joints = linear_joints(machine, positions, joints, length, in_place=True)
     _check_linear_limits(machine, joints, toolpath)
