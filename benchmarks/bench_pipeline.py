@@ -38,7 +38,7 @@ from postproc.cli_support import write_output
 from postproc.diagnostics import Diagnostics
 from postproc.pipeline import RunOptions, load_setup, post_process_full
 errors = {errors!r}
-options = RunOptions(errors=Path(errors) if errors else None)
+options = RunOptions(errors=Path(errors) if errors else None, window={window!r})
 machine, error_map = load_setup({machine!r}, options)
 setup = time.perf_counter() - t0
 result = post_process_full(Path({cl!r}), machine, error_map, options, Diagnostics(quiet=True))
@@ -67,6 +67,9 @@ def main() -> None:
     ap.add_argument("--machine", default="xyzac-trt")
     ap.add_argument("--errors", action="store_true", help="compensate with a synthetic map")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--window-poses", type=int, default=None,
+                    help="run window by window (postproc/windowed.py), this many CL points each")
+    ap.add_argument("--keep", type=Path, default=None, help="copy the program here")
     ap.add_argument("--runs", type=int, default=3, help="report the best of this many")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -78,7 +81,8 @@ def main() -> None:
             emap = str(Path(tmp) / "map.csv")
             subprocess.run([sys.executable, "-m", "postproc", "errors", "synth", "--machine",
                             args.machine, "--seed", "3", "-o", emap], check=True)
-        code = CHILD.format(errors=emap, machine=args.machine, cl=str(cl), out=str(out))
+        code = CHILD.format(errors=emap, machine=args.machine, cl=str(cl), out=str(out),
+                            window=args.window_poses)
         runs = []
         for _ in range(args.runs):
             t0 = time.perf_counter()
@@ -87,6 +91,10 @@ def main() -> None:
             wall = time.perf_counter() - t0
             runs.append((wall, json.loads(res.stdout.strip().splitlines()[-1])))
         written = sum(1 for _ in out.open())
+        if args.keep is not None:
+            import shutil
+
+            shutil.copyfile(out, args.keep)
         csv = Path(tmp) / "numbers.csv"
         rows = goto_numbers_csv(cl, csv)
         loadtxt = []

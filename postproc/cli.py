@@ -30,6 +30,7 @@ from postproc.cli_options import (
     ToolLengthOpt,
     ToolOpt,
     ToolsOpt,
+    WindowOpt,
 )
 from postproc.cli_options import run_options as _options
 from postproc.cli_support import user_errors, write_output, write_target_check
@@ -65,6 +66,7 @@ def run(
     tools: ToolsOpt = None,
     spindle: SpindleOpt = None,
     tool: ToolOpt = None,
+    window: WindowOpt = None,
 ) -> None:
     """Post-process CL_FILE for a machine and write the G-code program."""
     from postproc import progress
@@ -72,7 +74,8 @@ def run(
     from postproc.summary import run_summary
 
     options = _options(lenient, strict, arc_convention, normalize_axes, tool_length, errors,
-                       optimizer, seed, msys, tools=tools, spindle=spindle, tool=tool)
+                       optimizer, seed, msys, tools=tools, spindle=spindle, tool=tool,
+                       window=window)
     if output is not None:  # refuse a bad -o before the work, and again when writing
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)

@@ -53,10 +53,18 @@ ToolOpt = Annotated[
 ]
 
 
+WindowOpt = Annotated[
+    int | None, Opt("--window-poses", help="solve and write the path in windows of about "
+                    "this many CL points (the same program; posted whole where windows "
+                    "cannot give it, with a note)")
+]
+
+
 def run_options(lenient: bool, strict: bool, arc_convention: str | None,
                 normalize_axes: bool, tool_length: float | None, errors: Path | None,
                 optimizer: str, seed: int, msys: str, tools: Path | None = None,
-                spindle: float | None = None, tool: int | None = None):
+                spindle: float | None = None, tool: int | None = None,
+                window: int | None = None):
     """The ``pipeline.RunOptions`` of the command-line options (``UserError`` for a bad
     combination or value)."""
     from postproc.pipeline import RunOptions
@@ -69,6 +77,8 @@ def run_options(lenient: bool, strict: bool, arc_convention: str | None,
         raise UserError(f"--tool {tool}: give a tool number, 1 or more")
     if spindle is not None and not 1.0 <= spindle <= 200_000.0:  # nan fails too
         raise UserError(f"--spindle {spindle}: give a spindle speed in rpm, 1 to 200000")
+    if window is not None and window < 1:
+        raise UserError(f"--window-poses {window}: give a number of CL points, 1 or more")
     return RunOptions(
         policy="strict" if strict else "lenient" if lenient else "default",
         arc_convention=arc_convention,
@@ -78,6 +88,7 @@ def run_options(lenient: bool, strict: bool, arc_convention: str | None,
         errors=errors,
         optimizer=optimizer,
         seed=seed,
+        window=window,
         tools=tools,
         spindle=spindle,
         tool=tool,

@@ -76,6 +76,12 @@ class Diagnostics:
     def note(self, message: str, where: Location | None = None) -> None:
         self._emit("note", message, where)
 
+    def forward(self, text: str) -> None:
+        """A message another ``Diagnostics`` made (its whole text), told here."""
+        self.messages.append(text)
+        if not self.quiet:
+            print(text, file=self.stream or sys.stderr)
+
     def warn_once(self, key: str, message: str, where: Location | None = None) -> None:
         count = self._once.get(key, 0)
         self._once[key] = count + 1

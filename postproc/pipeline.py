@@ -7,6 +7,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from postproc.diagnostics import Diagnostics
 
 # File name extension of a program, by controller dialect (for batch output).
@@ -33,6 +35,7 @@ class RunOptions:
     tools: Path | None = None  # tool table CSV (tool,length): issue 8 tool lengths
     spindle: float | None = None  # rpm when the CL file starts no spindle
     tool: int | None = None  # the tool in the spindle when the CL file loads none
+    window: int | None = None  # CL poses per window (postproc/windowed.py); None: whole
 
 
 @dataclass
@@ -110,6 +113,12 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
     table = read_tool_table(options.tools) if options.tools is not None else None
     lengths = known_tool_lengths(toolpath, table, options.tool_length)
     length = program_tool_length(machine, toolpath, lengths, options.tool_length)
+    if options.window is not None:
+        done = _windowed(machine, toolpath, error_map, options, diag, length, lengths)
+        if done is not None:
+            program, figures = done
+            stage(None)
+            return _windowed_result(machine, program, toolpath, figures, seconds, cpu)
     joints = solve_joints(machine, toolpath, diag=diag, tool_length=length)
     toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
     for key in ("solved_rows", "unwrapped"):  # linearisation's, no longer needed
@@ -134,6 +143,47 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
     stage(None)
     return RunResult(program, toolpath, joints, seconds, cpu, nominal=nominal, report=report,
                      axis_ranges=ranges, parsed=parsed)
+
+
+def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnostics,
+              length: float, lengths: dict) -> tuple[str, dict] | None:
+    """The program written window by window (``postproc/windowed.py``), or None (with a
+    note) where the run goes whole: a map to compensate against, drilling cycles (not
+    windowed yet), or windows that cannot give the whole run's bytes."""
+    from postproc.parse.records import MoveKind
+    from postproc.windowed import WindowMismatch, windowed_program
+
+    why = ("compensation is not windowed yet" if error_map is not None else
+           "drilling cycles are not windowed yet"
+           if np.any(np.asarray(toolpath.kinds) == MoveKind.CYCLE) else None)
+    if why is None:
+        pieces: list[bytes] = []
+        meta = dict(tool_lengths=lengths, spindle=options.spindle,
+                    spindle_check="warn" if options.policy == "lenient" else "error")
+        try:
+            figures = windowed_program(machine, toolpath, diag=diag, tool_length=length,
+                                       meta=meta, write=pieces.append, window=options.window)
+        except WindowMismatch as err:
+            why = str(err)
+        else:
+            return b"".join(pieces).decode("utf-8"), figures
+    diag.note(f"--window-poses: the path is posted whole ({why})")
+    return None
+
+
+def _windowed_result(machine, program: str, toolpath, figures: dict, seconds: dict,
+                     cpu: dict) -> RunResult:
+    """The RunResult of a windowed run: its joints are the lowest and highest value of
+    every axis (what the run summary reads of them)."""
+    from postproc.kinematics.records import JointPath
+
+    k = machine.k
+    q = (np.vstack([figures["low"], figures["high"]]) if figures["low"] is not None
+         else np.zeros((0, k)))
+    joints = JointPath(q, machine.letters, tuple(bool(x) for x in machine.rotary_mask),
+                       np.zeros(len(q), bool), np.zeros(len(q), bool), 0.0, {})
+    return RunResult(program, toolpath, joints, seconds, cpu, nominal=joints,
+                     axis_ranges=figures.get("ranges", {}), parsed=toolpath)
 
 
 def post_process(cl_path: Path, machine, error_map, options: RunOptions,

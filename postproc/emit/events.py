@@ -8,6 +8,7 @@ after which the next motion block restates every word (tool change, cycles, TCP)
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -110,9 +111,22 @@ def motion_line(setup: OutputSetup, row: np.ndarray, rapid: bool, feed: float | 
     return f"{d.feed_word} {words} F{f}"
 
 
+@dataclass
+class WriterContext:
+    """The writer's state carried from one window of a program to the next."""
+
+    state: _State
+    target: np.ndarray  # the planner's last approach end (output units)
+    length_cancelled: bool
+
+
 class EventWriter:
     def __init__(self, setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPath,
-                 values: np.ndarray, diag: Diagnostics):
+                 values: np.ndarray, diag: Diagnostics, *, context: WriterContext | None = None,
+                 envelope=None):
+        """``context``: the state a window of a longer program starts from (the writer's
+        :meth:`context` at the end of the window before); ``envelope``: the safe envelope
+        of the whole path (default: of ``toolpath``'s)."""
         from postproc.emit.transitions import TransitionPlanner
 
         self.setup = setup
@@ -121,16 +135,21 @@ class EventWriter:
         self.joints = joints
         self.values = values  # (N, k) output values of every CL move
         self.diag = diag
-        self.state = _State()
+        self.state = _State() if context is None else copy.deepcopy(context.state)
         self.cycle_holes = 0
         self.expanded_holes = 0
         from postproc.emit.verify import safe_envelope
 
-        _check_tool_known(setup, toolpath)
+        if context is None:  # (a later window's tool was checked by the first)
+            _check_tool_known(setup, toolpath)
         self.planner = TransitionPlanner(setup, machine, joints.joints, toolpath.axes,
                                          joints.tool_length, values,
                                          tips=np.asarray(toolpath.positions, float),
-                                         envelope=safe_envelope(toolpath))
+                                         envelope=safe_envelope(toolpath) if envelope is None
+                                         else envelope)
+        if context is not None:
+            self.planner.target = context.target.copy()
+            self.planner.length_cancelled = context.length_cancelled
         # CL rapids that turn the rotary axes off the CAM's straight line, and the moves
         # where the path reconfigures at a rotary limit: retract, turn, approach
         kinds = np.asarray(toolpath.kinds)
@@ -146,6 +165,13 @@ class EventWriter:
                  np.flatnonzero(kinds == MoveKind.CYCLE)]
         near = np.concatenate([m + d for m in marks for d in (-1, 0, 1)] + [[0, len(kinds) - 1]])
         self.planner.prefetch(near[(near >= 0) & (near < len(kinds))])
+
+    def context(self) -> WriterContext:
+        """What the next window of the program starts from (after :meth:`blocks`; the
+        move-indexed fields, about the moves of this window, are dropped)."""
+        state = copy.deepcopy(self.state)
+        state.approach = state.z_before = state.up_before = None
+        return WriterContext(state, self.planner.target.copy(), self.planner.length_cancelled)
 
     # --- helpers ------------------------------------------------------------------
     def comment(self, text: str) -> list[str]:

@@ -388,22 +388,32 @@ def emit_program_parts(machine, toolpath: Toolpath, joints: JointPath, *,
 
 
 def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
-                   diag: Diagnostics) -> list[bytes]:
+                   diag: Diagnostics, window=None) -> list[bytes]:
     """The program as UTF-8 pieces in order: header, motion text and the non-motion blocks
-    spliced into it, footer."""
+    spliced into it, footer.
+
+    ``window`` (``emit.window.Window``): the toolpath is a window of a longer one; the
+    header and start are written only for the first window, the finish and footer only
+    for the last, the writer starts from the carried state, the block ordinal is set so
+    that the row of ``window.rows[0]`` gets ``window.ordinal``, and ``window`` is told
+    where each row begins (``Window.took``)."""
     setup = resolve_setup(machine, tuple(joints.letters), tuple(joints.rotary))
     if len(joints) != len(toolpath):
         raise ValueError("joints and toolpath differ in length")
     if len(toolpath) and not np.all(np.isfinite(joints.joints)):
         raise ValueError("joint values must be finite")
     values, tips = output_values(setup, machine, toolpath, joints)
-    writer = EventWriter(setup, machine, toolpath, joints, values, diag)
+    first = window is None or window.first
+    last = window is None or window.last
+    writer = EventWriter(setup, machine, toolpath, joints, values, diag,
+                         context=None if window is None else window.context,
+                         envelope=None if window is None else window.envelope)
     table, reconfigurations = build_motion_table(setup, machine, toolpath, joints, diag,
                                                  values=values, tips=tips,
                                                  planner=writer.planner)
-    start_lines = writer.start()
+    start_lines = writer.start() if first else []
     blocks = writer.blocks()
-    end_lines = writer.finish()
+    end_lines = writer.finish() if last else []
     # a disturbing block forces every word on the next motion row
     positions = np.searchsorted(table.src, [b.index for b in blocks], side="left")
     breaks = np.zeros(len(table) + 1, dtype=bool)
@@ -458,8 +468,8 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
 
     head_lines, foot_lines = program_frame(
         setup, toolpath.part_name or _stem(toolpath.source))
-    header = head_lines + start_lines
-    footer = unmark(end_lines, len(table) in closed) + foot_lines
+    header = (head_lines if first else []) + start_lines
+    footer = unmark(end_lines, len(table) in closed) + (foot_lines if last else [])
 
     def numbered(line: str) -> bool:
         return is_numbered(setup, line)
@@ -480,11 +490,13 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
             lines = ["G17", *lines]  # leave G18/G19 before a cycle or tool change
         by_pos.setdefault(pos, []).extend(lines)
         text_before[pos] += sum(1 for line in lines if numbered(line))
+    if not first:  # the ordinal the row of the window's first emitted pose has
+        counter = window.ordinal - window.ordinal_of(table.src, text_before)
     row_ordinals = counter + np.cumsum(text_before)[:m] + np.arange(m)
     numbers = _number_lines(setup, row_ordinals) if setup.line_numbers else None
     matrix = _block_matrix(setup, words, numbers)
     pieces: list[bytes] = [head]
-    if not by_pos:
+    if not by_pos and window is None:
         chunks = list(matrix.render_chunks())
         pieces.extend(chunks)
         body = None
@@ -500,16 +512,22 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
     ordinal = counter
     if body is not None:
         cursor = 0
+        shift = np.zeros(m + 1, dtype=np.int64)  # bytes of blocks before each row's text
         for pos in sorted(by_pos):
             stop = int(ends[pos - 1]) if pos > 0 else 0
             if stop > cursor:
                 pieces.append(body[cursor:stop])
                 cursor = stop
-            first = int(row_ordinals[pos] - text_before[pos]) if pos < m else (
+            at = int(row_ordinals[pos] - text_before[pos]) if pos < m else (
                 int(row_ordinals[m - 1]) + 1 if m else counter)
-            chunk, ordinal = text(by_pos[pos], first)
+            chunk, ordinal = text(by_pos[pos], at)
             pieces.append(chunk)
+            shift[pos] += len(chunk)
         pieces.append(body[cursor:])
+        if window is not None:  # where each row's own text begins in the pieces joined
+            begins = np.concatenate([[0], ends[:m - 1]]).astype(np.int64) if m else shift[:0]
+            window.took(table.src, len(head) + begins + np.cumsum(shift)[:m], row_ordinals,
+                        writer)
     if m:
         ordinal = max(ordinal, int(row_ordinals[m - 1]) + 1)
     tail, _ = text(footer, ordinal)

@@ -335,13 +335,21 @@ def solved_solutions(joints: JointPath):
     return kept if kept is not None and kept.theta.shape[1] == len(joints) else None
 
 
-def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnostics):
+def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnostics,
+              prev: np.ndarray | None = None, index_map: bool = False):
     """Return ``(toolpath, joints)`` refined so that the joint interpolation of every
     feed move stays within ``machine.motion`` tip (mm) and axis (deg) tolerances.
 
-    In TCP output the controller interpolates the tool tip itself, so nothing is added."""
+    In TCP output the controller interpolates the tool tip itself, so nothing is added.
+    ``prev`` (r,) rad: the unwrapped rotary angles before the first pose, as
+    ``solve_joints`` took them (a window of a longer path, ``postproc/windowed.py``).
+    ``index_map``: put ``meta["refined_index"]`` (N,) int64, the refined index of every
+    pose of ``toolpath``, into the returned joints."""
     from postproc.kinematics import solve_joints
 
+    refined = np.arange(len(toolpath), dtype=np.int64)
+    if index_map:
+        joints.meta["refined_index"] = refined
     if machine.controller.output_mode == "tcp":
         return toolpath, joints
     tol_mm = float(machine.motion.linearize_tol_mm)
@@ -379,6 +387,7 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         # that the rounds (each a solve of the whole path) stay few
         pieces = np.where(split & (ratio > STUCK * parent), MAX_SPLIT, pieces)
         toolpath, new_index = subdivide(toolpath, pieces)
+        refined = new_index[refined]
         owner = np.repeat(np.arange(pieces.size), pieces.astype(np.int64))
         solutions = refined_solutions(machine, toolpath, new_index, solutions)
         resolved = None
@@ -387,6 +396,7 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
             if resolved is not None:  # every old pose as it was
                 joints, moved = resolved, np.zeros(new_index.size, dtype=bool)
             else:
+                # (a stretch never reaches the first pose, where ``prev`` would count)
                 stretched = stretch_joints(machine, toolpath, joints, new_index, solutions)
                 if stretched is not None:  # old poses of the stretches may have moved
                     joints, moved = stretched
@@ -394,7 +404,8 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         if resolved is None:
             before = joints.joints
             joints = solve_joints(machine, toolpath, diag=quiet,
-                                  tool_length=joints.tool_length, solutions=solutions.copy())
+                                  tool_length=joints.tool_length, solutions=solutions.copy(),
+                                  prev=prev)
             # the pieces, and every old move whose joints the new solve changed (inserted
             # poses move run boundaries, and with them the branch or the bridged held angle)
             moved = changed_poses(machine, before, joints.joints[new_index])
@@ -417,6 +428,8 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
             f"{np.degrees(ang[worst]):.4f} deg off the CL segment",
             Location(toolpath.source, int(toolpath.lines[bad[worst]])),
         )
+    if index_map:
+        joints.meta["refined_index"] = refined
     added = len(toolpath) - original
     if added:
         diag.note(

@@ -1,0 +1,235 @@
+"""A long path solved, linearised and written window by window, byte for byte as whole.
+
+The whole-path run (``pipeline.post_process_full``) holds every refined pose, its joints
+and the program text at once: about 1.1 kB per CL point. Here the parsed toolpath is cut
+at *seams* (a pose between plain feed moves, with no event, arc, cycle or tilted plane
+within ``margin`` poses) into windows of about ``window`` poses; each window is solved
+from the unwrapped angles of the pose before it (``solve_joints(prev=...)``), linearised,
+and emitted with the writer's state, the block ordinal and the whole path's safe
+envelope carried in, and only its own rows' text is kept and written.
+
+Every window also solves and writes ``margin`` poses on each side. The rows of the
+overlap with the window before must come out byte for byte as that window wrote them;
+where they do not (the branch choice looks further ahead than the margin: a run that
+leaves the limits later, a held angle bridged past the seam, a path that starts
+singular), :class:`WindowMismatch` is raised and the caller runs the path whole. The
+test is ``tests/test_windowed.py``: every sample and corpus file on every bundled machine,
+in windows down to a few poses, equal to the whole run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from postproc.diagnostics import Diagnostics
+from postproc.emit.window import Window, WindowMismatch
+
+WINDOW_POSES = 65_536  # CL poses a window keeps (its memory: ~1.1 kB each)
+MARGIN = 64  # poses solved and written on each side of a window, and kept plain at seams
+
+__all__ = ["WINDOW_POSES", "MARGIN", "WindowMismatch", "seams", "windowed_program"]
+
+
+def plain_poses(toolpath, machine, singular: np.ndarray | None = None) -> np.ndarray:
+    """(N,) bool: pose i and the move to it are a plain feed move (no event before it,
+    not on an arc or a cycle, not of zero length, not singular (``singular`` (N,) bool)),
+    where nothing of the emitter or the branch choice looks across poses."""
+    from postproc.parse.records import MoveKind, arc_table
+
+    kinds = np.asarray(toolpath.kinds)
+    n = kinds.size
+    plain = kinds == MoveKind.FEED
+    events = np.array([e.index for e in toolpath.events], dtype=np.int64)
+    if events.size:
+        plain[events[events < n]] = False
+    if toolpath.arcs:
+        table = arc_table(toolpath.arcs)
+        edge = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(edge, np.maximum(table.start_index - 1, 0), 1)
+        np.add.at(edge, np.minimum(table.end_index + 1, n), -1)
+        plain &= np.cumsum(edge)[:n] == 0
+    moved = np.ones(n, dtype=bool)  # a move of zero length has no row of its own
+    pos, axes = np.asarray(toolpath.positions, float), np.asarray(toolpath.axes, float)
+    moved[1:] = np.any(pos[1:] != pos[:-1], axis=1) | np.any(axes[1:] != axes[:-1], axis=1)
+    plain &= moved
+    if singular is not None:  # a held angle is bridged across its whole singular stretch
+        plain &= ~singular
+    if any(a.rotary for a in machine.axes) and machine.controller.work_plane:
+        # no seam inside an indexed stretch (a tilted work plane may be open there)
+        axes = np.asarray(toolpath.axes, float)
+        same = np.zeros(n, dtype=bool)
+        same[1:] = np.all(axes[1:] == axes[:-1], axis=1)
+        upright = np.all(axes == (0.0, 0.0, 1.0), axis=1)
+        plain &= ~same | upright
+    return plain
+
+
+def singular_poses(machine, toolpath, rows: int = 65_536) -> np.ndarray | None:
+    """(N,) bool: the tool axis is within the singular cone (None: fewer than two rotary
+    axes, nothing is held); solved ``rows`` poses at a time."""
+    from postproc.kinematics.inverse import rotary_geometry, rotary_solutions
+
+    geo = rotary_geometry(machine)
+    if geo.r != 2:
+        return None
+    axes = np.asarray(toolpath.axes, float)
+    return np.concatenate([rotary_solutions(machine, axes[i:i + rows], geo).singular
+                           for i in range(0, len(axes), rows)] or [np.zeros(0, bool)])
+
+
+def seams(toolpath, machine, window: int, margin: int) -> list[int]:
+    """The first pose of every window after the first: poses with ``margin`` plain poses
+    on both sides (the move to each included), about ``window`` poses apart, the first
+    past the first pose that is not singular (a path that starts singular holds the angle
+    the first defined pose chooses)."""
+    n = len(toolpath)
+    if n <= window + 2 * margin + 2:
+        return []
+    singular = singular_poses(machine, toolpath)
+    first = 0
+    if singular is not None and singular.any():
+        first = int(np.argmin(singular)) if not singular.all() else 0
+    plain = plain_poses(toolpath, machine, singular).astype(np.int64)
+    run = np.concatenate([[0], np.cumsum(plain)])
+    at = np.arange(margin + 1, n - margin - 1)
+    ok = at[run[at + margin + 1] - run[at - margin - 1] == 2 * margin + 2]
+    ok = ok[ok > first + margin]
+    out: list[int] = []
+    last = 0
+    while True:
+        k = int(np.searchsorted(ok, last + window))
+        if k >= ok.size:
+            return out
+        last = int(ok[k])
+        out.append(last)
+
+
+def window_toolpath(toolpath, s: int, e: int):
+    """Poses s..e-1 of ``toolpath`` as a toolpath (events and arcs inside it re-indexed;
+    the events after the last move go with the window that ends the path)."""
+    n = len(toolpath)
+    top = e if e == n else e - 1
+    events = tuple(dataclasses.replace(ev, index=ev.index - s) for ev in toolpath.events
+                   if s <= ev.index <= top)
+    arcs = tuple(dataclasses.replace(a, start_index=a.start_index - s,
+                                     end_index=a.end_index - s)
+                 for a in toolpath.arcs if a.start_index - 1 >= s and a.end_index < e)
+    return dataclasses.replace(
+        toolpath, positions=toolpath.positions[s:e], axes=toolpath.axes[s:e],
+        feeds=toolpath.feeds[s:e], kinds=toolpath.kinds[s:e], lines=toolpath.lines[s:e],
+        events=events, arcs=arcs, start=toolpath.start if s == 0 else None)
+
+
+def _unwrapped(machine, joints) -> np.ndarray:
+    """(N, r) rad: the rotary joints with the whole turns the solve chose, in the order
+    of the solve's ``prev`` (``rotary_geometry(machine).rotary``)."""
+    from postproc.kinematics.inverse import rotary_geometry
+
+    got = joints.meta.get("unwrapped")
+    if got is not None:
+        return got
+    return joints.joints[:, list(rotary_geometry(machine).rotary)]  # the solve's order
+
+
+def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float,
+                     meta: dict, write: Callable[[bytes], None],
+                     window: int = WINDOW_POSES, margin: int = MARGIN) -> dict:
+    """Solve, linearise and emit ``toolpath`` (parsed, whole) window by window, passing
+    the program's text to ``write`` in order. ``meta``: what the pipeline puts into the
+    joints' meta (tool lengths, spindle, spindle check). Returns the run's figures:
+    ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges, ``windows``.
+
+    Raises WindowMismatch (before anything is written past the first window, which the
+    caller writes to a temporary file) where windows cannot give the whole run's bytes;
+    UserError as the whole run does."""
+    from postproc.emit.program import program_pieces
+    from postproc.emit.verify import safe_envelope
+    from postproc.kinematics import linearize, solve_joints
+
+    cuts = seams(toolpath, machine, window, margin)
+    n = len(toolpath)
+    bounds = [0, *cuts, n]
+    envelope = safe_envelope(toolpath)
+    prev = None
+    context, ordinal = None, 0
+    tail: bytes = b""  # the previous window's text from the pose after its overlap start
+    tail_from = -1  # ... the whole path's pose that text starts at
+    figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1}
+    for k in range(len(bounds) - 1):
+        a, b = bounds[k], bounds[k + 1]
+        s = max(0, a - margin)
+        e = min(n, b + margin + 1) if b < n else n
+        part = window_toolpath(toolpath, s, e)
+        wdiag = Diagnostics(quiet=True)
+        joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
+        part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
+        refined = joints.meta.pop("refined_index")
+        if b < n:  # the next window unwraps from the pose before its overlap
+            prev = _unwrapped(machine, joints)[refined[b - margin - 1 - s]].copy()
+        for key in ("solved_rows", "unwrapped"):
+            joints.meta.pop(key, None)
+        joints.meta.update(meta)
+        spec = Window(envelope, first=k == 0, last=b == n,
+                      rows=(int(refined[a - s]), int(refined[b - s]) if b < n else len(part)),
+                      ordinal=ordinal, context=context)
+        data = b"".join(program_pieces(machine, part, joints, diag=wdiag, window=spec))
+        if k > 0:  # the overlap's rows, as the window before wrote them
+            if data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[0])] \
+                    != tail:
+                raise WindowMismatch(f"the window from CL line {int(toolpath.lines[a])} "
+                                     "does not continue the one before it")
+        kept, ordinal = spec.kept(data)
+        if b < n:
+            tail_from = b - margin + 2
+            tail = data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[1])]
+        context = spec.next_context
+        _forward(wdiag, diag, notes=k == 0)
+        check_window(kept, machine, part, joints, figures)
+        write(kept)
+        figures["lines"] += kept.count(b"\n")
+        lo, hi = spec.rows
+        rows = joints.joints[lo:hi]
+        if rows.size:
+            low, high = rows.min(axis=0), rows.max(axis=0)
+            figures["low"] = low if figures["low"] is None else np.minimum(figures["low"], low)
+            figures["high"] = high if figures["high"] is None else np.maximum(
+                figures["high"], high)
+        figures["poses"] += hi - lo
+    added = figures["poses"] - n
+    if added:
+        diag.note(f"linearisation added {added} points")
+    return figures
+
+
+def _forward(wdiag: Diagnostics, diag: Diagnostics, notes: bool) -> None:
+    """A window's warnings, each once, and (``notes``) the first window's notes, but for
+    the counts of one window that the run reports in all."""
+    for message in wdiag.messages:
+        warning = ": warning: " in message or message.startswith("warning: ")
+        if not (warning or notes) or "linearisation added" in message:
+            continue
+        if message not in diag.messages:
+            diag.forward(message)
+
+
+def check_window(text: bytes, machine, part, joints, figures: dict) -> None:
+    """``emit.check.check_program`` of a window's text (line numbers counted from the
+    program's start); the axis word ranges are merged into ``figures["ranges"]``."""
+    from postproc.diagnostics import UserError
+    from postproc.emit.check import check_program
+
+    try:
+        got = check_program(text.decode("utf-8"), machine, part, joints)
+    except UserError as err:
+        before = figures["lines"]
+        if before and err.message.startswith("program line "):
+            number, rest = err.message[len("program line "):].split(" ", 1)
+            err.message = f"program line {int(number) + before} {rest}"
+        raise
+    ranges = figures.setdefault("ranges", {})
+    for letter, (low, high) in got.items():
+        old = ranges.get(letter)
+        ranges[letter] = (low, high) if old is None else (min(old[0], low), max(old[1], high))

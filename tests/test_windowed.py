@@ -1,0 +1,108 @@
+"""Windowed runs (``postproc/windowed.py``) give the whole run's program byte for byte,
+or refuse (WindowMismatch) and the pipeline posts the path whole."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from postproc.diagnostics import Diagnostics, UserError
+from postproc.emit.tooltable import known_tool_lengths, program_tool_length
+from postproc.parse import read_toolpath
+from postproc.pipeline import RunOptions, load_setup, post_process_full, with_default_tool
+from postproc.windowed import WindowMismatch, seams, windowed_program
+
+from helpers import CORPUS, REPO, SAMPLES, corpus_files, need_corpus, run_cli
+
+MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
+CORPUS_2 = CORPUS.with_name("cl-2")
+
+
+def _corpus() -> list[Path]:
+    files = corpus_files()
+    if CORPUS_2.is_dir():
+        files += sorted(p for p in CORPUS_2.iterdir() if p.is_file() and p.name != "SOURCES.md")
+    return files
+
+
+def _windowed(path: Path, machine_name: str, window: int, margin: int):
+    """(whole program, windowed program or None where refused, number of windows);
+    None for the whole when the file does not post on the machine."""
+    machine, _ = load_setup(machine_name, RunOptions())
+    try:
+        whole = post_process_full(path, machine, None, RunOptions(),
+                                  Diagnostics(quiet=True)).program
+    except UserError:
+        return None, None, 0
+    diag = Diagnostics(quiet=True)
+    toolpath = with_default_tool(read_toolpath(path, diag=diag), None)
+    lengths = known_tool_lengths(toolpath, None, None)
+    length = program_tool_length(machine, toolpath, lengths, None)
+    meta = dict(tool_lengths=lengths, spindle=None, spindle_check="error")
+    pieces: list[bytes] = []
+    try:
+        figures = windowed_program(machine, toolpath, diag=diag, tool_length=length,
+                                   meta=meta, write=pieces.append, window=window,
+                                   margin=margin)
+    except WindowMismatch:
+        return whole, None, 0
+    return whole, b"".join(pieces).decode("utf-8"), figures["windows"]
+
+
+@pytest.mark.parametrize("machine", MACHINES)
+@pytest.mark.parametrize("sample", sorted(p.name for p in SAMPLES.glob("*.cls")))
+@pytest.mark.parametrize("window,margin", [(3, 3), (5, 16), (40, 3)])
+def test_samples_in_windows_equal_the_whole_run(sample, machine, window, margin):
+    whole, got, _ = _windowed(SAMPLES / sample, machine, window, margin)
+    if whole is not None and got is not None:
+        assert got == whole
+
+
+@pytest.mark.parametrize("machine", ["generic-3axis", "hermle-c42", "xyzac-trt", "grob-g550"])
+def test_corpus_in_windows_equal_the_whole_run(machine):
+    need_corpus()
+    windowed = 0
+    for path in _corpus():
+        whole, got, windows = _windowed(path, machine, 7, 4)
+        if whole is None or got is None:
+            continue
+        assert got == whole, path.name
+        windowed += windows > 1
+    assert windowed >= 1  # windows were really cut
+
+
+def test_a_five_axis_path_is_cut_into_many_windows():
+    """The impeller on xyzac-trt (LinuxCNC, inverse-time feeds): a window every few poses,
+    no refusal, the same bytes."""
+    whole, got, windows = _windowed(SAMPLES / "impeller-5axis.cls", "xyzac-trt", 5, 3)
+    assert got is not None
+    assert windows > 10
+    assert got == whole
+
+
+def test_a_branch_that_leaves_the_limits_later_is_refused_not_guessed(tmp_path):
+    """The branch choice looks to a run's end: a window that chose by its own poses only
+    would write another branch. The overlap check refuses (and the run goes whole)."""
+    machine, _ = load_setup("hermle-c42", RunOptions())
+    toolpath = with_default_tool(read_toolpath(SAMPLES / "impeller-5axis.cls",
+                                               diag=Diagnostics(quiet=True)), None)
+    assert seams(toolpath, machine, 5, 3)  # the sample can be cut
+    whole, got, _ = _windowed(SAMPLES / "impeller-5axis.cls", "hermle-c42", 5, 3)
+    assert got is None or got == whole
+
+
+def test_cli_window_poses(tmp_path):
+    cl = SAMPLES / "impeller-5axis.cls"
+    whole = run_cli("run", str(cl), "--machine", "xyzac-trt", "-q")
+    windowed = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "5")
+    assert whole.returncode == 0 and windowed.returncode == 0, windowed.stderr
+    assert windowed.stdout == whole.stdout
+    assert "posted whole" not in windowed.stderr
+    cycles = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
+                     "--window-poses", "5")
+    assert cycles.returncode == 0
+    assert "posted whole (drilling cycles are not windowed yet)" in cycles.stderr
+    bad = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "0")
+    assert bad.returncode != 0 and "--window-poses 0" in bad.stderr
+    assert "Traceback" not in bad.stderr
