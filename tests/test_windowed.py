@@ -11,7 +11,7 @@ from postproc.diagnostics import Diagnostics, UserError
 from postproc.emit.tooltable import known_tool_lengths, program_tool_length
 from postproc.parse import read_toolpath
 from postproc.pipeline import RunOptions, load_setup, post_process_full, with_default_tool
-from postproc.windowed import WindowMismatch, seams, windowed_program
+from postproc.windowed import WindowMismatch, windowed_program
 
 from helpers import CORPUS, REPO, SAMPLES, corpus_files, need_corpus, run_cli
 
@@ -81,15 +81,32 @@ def test_a_five_axis_path_is_cut_into_many_windows():
     assert got == whole
 
 
-def test_a_branch_that_leaves_the_limits_later_is_refused_not_guessed(tmp_path):
-    """The branch choice looks to a run's end: a window that chose by its own poses only
-    would write another branch. The overlap check refuses (and the run goes whole)."""
-    machine, _ = load_setup("hermle-c42", RunOptions())
-    toolpath = with_default_tool(read_toolpath(SAMPLES / "impeller-5axis.cls",
-                                               diag=Diagnostics(quiet=True)), None)
-    assert seams(toolpath, machine, 5, 3)  # the sample can be cut
-    whole, got, _ = _windowed(SAMPLES / "impeller-5axis.cls", "hermle-c42", 5, 3)
-    assert got is None or got == whole
+def test_a_window_that_does_not_continue_the_one_before_is_refused(monkeypatch):
+    """A window unwrapped from other angles than the whole solve's (here a whole turn of
+    C off, hermle-c42's C has no limits) writes other rows in the overlap: refused, not
+    written."""
+    import numpy as np
+
+    import postproc.windowed as windowed
+
+    path = SAMPLES / "impeller-5axis.cls"
+    whole, got, windows = _windowed(path, "hermle-c42", 5, 3)
+    assert got == whole and windows > 10  # as it is: the same bytes
+    real = windowed._unwrapped
+    monkeypatch.setattr(windowed, "_unwrapped",
+                        lambda machine, joints: real(machine, joints) + [2 * np.pi, 0.0])
+    with pytest.raises(WindowMismatch, match="does not continue the one before"):
+        _windowed_or_raise(path, "hermle-c42", 5, 3)
+
+
+def _windowed_or_raise(path: Path, machine_name: str, window: int, margin: int) -> None:
+    machine, _ = load_setup(machine_name, RunOptions())
+    diag = Diagnostics(quiet=True)
+    toolpath = with_default_tool(read_toolpath(path, diag=diag), None)
+    lengths = known_tool_lengths(toolpath, None, None)
+    windowed_program(machine, toolpath, diag=diag, meta={"tool_lengths": lengths},
+                     tool_length=program_tool_length(machine, toolpath, lengths, None),
+                     write=lambda data: None, window=window, margin=margin)
 
 
 def test_cli_window_poses(tmp_path):
