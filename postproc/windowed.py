@@ -142,13 +142,16 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
     joints' meta (tool lengths, spindle, spindle check). Returns the run's figures:
     ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges, ``windows``.
 
-    Raises WindowMismatch (before anything is written past the first window, which the
-    caller writes to a temporary file) where windows cannot give the whole run's bytes;
-    UserError as the whole run does."""
+    Raises WindowMismatch where windows cannot give the whole run's bytes, possibly
+    after windows were passed to ``write`` (the caller drops them: the pipeline collects
+    them, and a file would be a temporary one); UserError as the whole run does.
+    ``margin`` >= 3: the overlap check starts at an overlap's third pose."""
     from postproc.emit.program import program_pieces
     from postproc.emit.verify import safe_envelope
     from postproc.kinematics import linearize, solve_joints
 
+    if margin < 3 or window < 1:
+        raise ValueError("windows need window >= 1 and margin >= 3")
     cuts = seams(toolpath, machine, window, margin)
     n = len(toolpath)
     bounds = [0, *cuts, n]
