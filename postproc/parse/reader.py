@@ -25,6 +25,8 @@ from postproc.parse.records import Toolpath
 POLICIES = ("default", "lenient", "strict")
 CONVENTIONS = ("nx", "rhr")
 BLOCK = 8192  # GOTO lines converted per numpy call (bounds the temporary memory)
+PIECES_ABOVE = 32 << 20  # bytes: larger files are read in pieces (parse/pieces.py)
+PIECE_BYTES = 16 << 20  # bytes of text per piece
 
 # the end of a run: a line that is neither GOTO nor a possible plain fast-lane statement
 _INERT_WORDS = "|".join(sorted(fastlane.RUN_MAJORS, key=len, reverse=True))
@@ -39,18 +41,36 @@ _LISTING = re.compile(
 def read_toolpath(path, *, diag: Diagnostics, policy: str = "default",
                   arc_convention: str | None = None, normalize_axes: bool = False,
                   chord_tolerance: float = 0.001, msys: str = "first",
-                  require_motion: bool = True) -> Toolpath:
+                  require_motion: bool = True, piece_bytes: int | None = None) -> Toolpath:
     """Read the CL file at ``path`` into a :class:`Toolpath` (mm, mm/min, world frame).
+
+    A file over ``PIECES_ABOVE`` bytes (or any, with ``piece_bytes``) is read in pieces of
+    about ``piece_bytes`` (``parse/pieces.py``: the text is never whole in memory); the
+    toolpath is the same.
 
     ``msys``: "first" (the first NX MSYS is the program frame, later ones are mapped into
     it) or "absolute" (every MSYS is mapped into NX's absolute frame). Raises
     :class:`UserError` located at ``file:line:col`` for bad input.
     """
     p = Path(path)
+    if piece_bytes is not None or _size(p) > PIECES_ABOVE:
+        from postproc.parse.pieces import read_in_pieces
+
+        return read_in_pieces(p, diag=diag, policy=policy, arc_convention=arc_convention,
+                              normalize_axes=normalize_axes, chord_tolerance=chord_tolerance,
+                              msys=msys, require_motion=require_motion,
+                              piece_bytes=piece_bytes or PIECE_BYTES)
     return parse_text(_read_text(p), str(p), diag=diag, policy=policy,
                       arc_convention=arc_convention, normalize_axes=normalize_axes,
                       chord_tolerance=chord_tolerance, msys=msys,
                       require_motion=require_motion)
+
+
+def _size(p: Path) -> int:
+    try:
+        return p.stat().st_size
+    except OSError:
+        return 0  # _read_text reports it
 
 
 def _read_text(p: Path) -> str:
@@ -75,14 +95,7 @@ def parse_text(text: str, source: str, *, diag: Diagnostics, policy: str = "defa
     ``fast_lane=False`` sends every statement through lark (for tests: the result must
     be identical). A program with no motion is an error unless ``require_motion=False``
     (for reading fragments)."""
-    if policy not in POLICIES:
-        raise UserError(f"unknown policy {policy!r} (expected one of {', '.join(POLICIES)})")
-    if arc_convention is not None and arc_convention not in CONVENTIONS:
-        raise UserError(f"unknown arc convention {arc_convention!r} (expected nx or rhr)")
-    if not chord_tolerance > 0:
-        raise UserError("the chord tolerance must be positive")
-    if msys not in ("first", "absolute"):
-        raise UserError(f"unknown MSYS handling {msys!r} (expected first or absolute)")
+    check_options(policy, arc_convention, chord_tolerance, msys)
     reader = _Reader(text, source, diag, policy, arc_convention, normalize_axes,
                      chord_tolerance, msys)
     reader.fast = fast_lane
@@ -98,6 +111,25 @@ def parse_text(text: str, source: str, *, diag: Diagnostics, policy: str = "defa
     finally:
         if collecting:
             gc.enable()
+    return require_moves(toolpath, policy, source, require_motion)
+
+
+def check_options(policy: str, arc_convention: str | None, chord_tolerance: float,
+                  msys: str) -> None:
+    """UserError for a reading option out of its values."""
+    if policy not in POLICIES:
+        raise UserError(f"unknown policy {policy!r} (expected one of {', '.join(POLICIES)})")
+    if arc_convention is not None and arc_convention not in CONVENTIONS:
+        raise UserError(f"unknown arc convention {arc_convention!r} (expected nx or rhr)")
+    if not chord_tolerance > 0:
+        raise UserError("the chord tolerance must be positive")
+    if msys not in ("first", "absolute"):
+        raise UserError(f"unknown MSYS handling {msys!r} (expected first or absolute)")
+
+
+def require_moves(toolpath: Toolpath, policy: str, source: str, require_motion: bool
+                  ) -> Toolpath:
+    """``toolpath``, or UserError when it has no moves (and ``require_motion``)."""
     if require_motion and not len(toolpath):
         hint = (" (--lenient skipped the statements that do not parse or cannot be honoured;"
                 " an APT source program must go through an APT processor first)"
@@ -110,17 +142,19 @@ def parse_text(text: str, source: str, *, diag: Diagnostics, policy: str = "defa
 
 class _Reader:
     def __init__(self, text, source, diag, policy, arc_convention, normalize_axes, chord_tol,
-                 msys="first"):
-        if "\r" in text:
-            text = text.replace("\r\n", "\n").replace("\r", "\n")
-        self.lines = text.split("\n")
-        if self.lines and self.lines[-1] == "":
-            self.lines.pop()
+                 msys="first", detected=None, size=None):
+        """``detected``: (cam system, (units, explicit)) and ``size`` (characters) of the
+        whole file, when ``text`` is its first piece (``parse/pieces.py``)."""
+        self.lines = split_lines(text)
+        self.base = 0  # physical lines before self.lines (a piece of a file)
         self.source = source
         self.diag = diag
         self.policy = policy
-        cam = detect_cam_system(text)
-        units, explicit = detect_units(text)
+        if detected is None:
+            cam = detect_cam_system(text)
+            units, explicit = detect_units(text)
+        else:
+            cam, (units, explicit) = detected
         if arc_convention is None:
             arc_convention = "nx" if cam == "nx" else "rhr" if cam else "auto"
         self.interp = Interpreter(diag=diag, policy=policy, arc_convention=arc_convention,
@@ -132,7 +166,7 @@ class _Reader:
         self.noted_listing = False
         self.skipped = 0  # statements skipped under lenient because they do not parse
         self.fast = True
-        self.kernel = fastlane.numbers_kernel(len(text))  # numba for large files
+        self.kernel = fastlane.numbers_kernel(len(text) if size is None else size)
         if self.kernel is not None:
             from postproc.jit import cached
 
@@ -143,11 +177,12 @@ class _Reader:
 
     # --- locations --------------------------------------------------------------------
     def location(self, line: int, col: int = 0) -> Location:
-        text = self.lines[line - 1].rstrip() if 0 < line <= len(self.lines) else None
+        ok = self.base < line <= len(self.lines)  # (a line of an earlier piece: no text)
+        text = self.lines[line - 1].rstrip() if ok else None
         return Location(self.source, line, col, text)
 
     def _major_col(self, line: int) -> int:
-        text = self.lines[line - 1] if 0 < line <= len(self.lines) else ""
+        text = self.lines[line - 1] if self.base < line <= len(self.lines) else ""
         return len(text) - len(text.lstrip(" \t")) + 1
 
     def _line_error(self, err: LineError) -> UserError:
@@ -208,7 +243,7 @@ class _Reader:
         n = len(lines)
         interp = self.interp
         statement = fastlane.statement
-        i = 0
+        i = self.base
         if not self.fast:
             while i < n:
                 i = self._slow(i)
@@ -499,6 +534,17 @@ class _Reader:
         if inner is None or isinstance(inner, st.CommentStmt):
             return stmt
         return st.Structured(stmt.line, inner, payload)
+
+
+def split_lines(text: str) -> list[str]:
+    """The physical lines of ``text`` (line ends normalised; no empty last line for the
+    file's final line end)."""
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    return lines
 
 
 def _physical(segments: list[tuple[int, int]], col: int) -> tuple[int, int]:
