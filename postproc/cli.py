@@ -7,6 +7,7 @@ Bad input ends with ``file:line:col: error: ...`` and exit code 2, never a trace
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -33,7 +34,7 @@ from postproc.cli_options import (
     WindowOpt,
 )
 from postproc.cli_options import run_options as _options
-from postproc.cli_support import user_errors, write_output, write_target_check
+from postproc.cli_support import atomic_output, user_errors, write_output, write_target_check
 from postproc.diagnostics import Diagnostics
 
 _SETTINGS = dict(
@@ -80,13 +81,37 @@ def run(
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)
     diag = Diagnostics(quiet=quiet)
-    with progress.stage_bar(progress.wanted(quiet)) as on_stage:
-        result = post_process_full(cl_file, mach, error_map, options, diag, on_stage=on_stage)
-    write_output(result.program, output, inputs=(cl_file,), follow_symlinks=follow_symlinks)
+    if window is not None and output is not None and error_map is None:
+        result = _streamed(cl_file, mach, options, diag, output, follow_symlinks)
+    else:
+        with progress.stage_bar(progress.wanted(quiet)) as on_stage:
+            result = post_process_full(cl_file, mach, error_map, options, diag,
+                                       on_stage=on_stage)
+        write_output(result.program, output, inputs=(cl_file,), follow_symlinks=follow_symlinks)
     if not quiet:
         summary = run_summary(result, mach, output=str(output) if output else "stdout",
                               warnings=len(diag.warnings))
         print(summary.format(), file=sys.stderr)
+
+
+def _streamed(cl_file: Path, mach, options, diag: Diagnostics, output: Path,
+              follow_symlinks: bool):
+    """``run --window-poses N -o FILE``: the program streamed into the output file
+    (``pipeline.post_stream``), or posted whole where windows cannot give it."""
+    from postproc.pipeline import post_process_full, post_stream
+    from postproc.windowed import WindowMismatch
+
+    with atomic_output(output, inputs=(cl_file,), follow_symlinks=follow_symlinks) as handle:
+        try:
+            return post_stream(cl_file, mach, options, diag, handle.write)
+        except WindowMismatch as err:
+            diag.note(f"--window-poses: the path is posted whole ({err})")
+            handle.seek(0)
+            handle.truncate()
+            result = post_process_full(cl_file, mach, None, replace(options, window=None),
+                                       Diagnostics(quiet=True))
+            handle.write(result.program.encode("utf-8"))
+            return result
 
 
 @_app.command()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
 import sys
@@ -54,6 +55,16 @@ def write_output(text: str, output: Path | None, *, inputs: tuple[Path, ...] = (
         sys.stdout.write(text)
         sys.stdout.flush()
         return
+    with atomic_output(output, inputs=inputs, follow_symlinks=follow_symlinks) as handle:
+        handle.write(text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def atomic_output(output: Path, *, inputs: tuple[Path, ...] = (),
+                  follow_symlinks: bool = False):
+    """A binary file to write the program to, renamed onto ``output`` when the block
+    ends without an exception (else removed: nothing written); the rules and errors of
+    :func:`write_output`. The handle may be truncated and written again."""
     output = Path(output)
     target = _output_target(output, inputs, follow_symlinks)
     directory = target.parent if str(target.parent) else Path(".")
@@ -64,22 +75,31 @@ def write_output(text: str, output: Path | None, *, inputs: tuple[Path, ...] = (
     except OSError as err:
         raise UserError(f"cannot write the program: {err.strerror}", Location(str(output))) \
             from None
-    data = text.encode("utf-8")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
     except OSError as err:
         raise UserError(f"cannot write the program: {err.strerror} (folder "
                         f"{directory})", Location(str(output))) from None
+    kept = "the file is unchanged" if existing is not None else "nothing written"
     try:
         try:
             os.fchmod(fd, existing if existing is not None else 0o666 & ~_umask())
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
+            handle = os.fdopen(fd, "wb")
+        except OSError as err:
+            os.close(fd)
+            raise UserError(f"cannot write the program: {err.strerror}; {kept}",
+                            Location(str(output))) from None
+        with handle:
+            try:
+                yield handle
                 handle.flush()
                 os.fsync(handle.fileno())
+            except OSError as err:
+                raise UserError(f"cannot write the program: {err.strerror}; {kept}",
+                                Location(str(output))) from None
+        try:
             os.replace(tmp, target)
         except OSError as err:
-            kept = "the file is unchanged" if existing is not None else "nothing written"
             raise UserError(f"cannot write the program: {err.strerror}; {kept}",
                             Location(str(output))) from None
     except BaseException:

@@ -53,6 +53,9 @@ class RunResult:
     # written, transitions and machine-coordinate retracts included; emit.check)
     axis_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     parsed: object = None  # parse.records.Toolpath as read, before linearisation
+    # a windowed run's figures (windowed.run_windows): its program's lines, refined poses
+    # and cycle time, summed window by window; ``program`` is None when it was streamed
+    figures: dict | None = None
 
 
 def load_setup(machine_spec: str, options: RunOptions):
@@ -183,7 +186,39 @@ def _windowed_result(machine, program: str, toolpath, figures: dict, seconds: di
     joints = JointPath(q, machine.letters, tuple(bool(x) for x in machine.rotary_mask),
                        np.zeros(len(q), bool), np.zeros(len(q), bool), 0.0, {})
     return RunResult(program, toolpath, joints, seconds, cpu, nominal=joints,
-                     axis_ranges=figures.get("ranges", {}), parsed=toolpath)
+                     axis_ranges=figures.get("ranges", {}), parsed=toolpath, figures=figures)
+
+
+def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
+                write: Callable[[bytes], None]) -> RunResult:
+    """Post ``cl_path`` window by window without its toolpath whole (``postproc/
+    stream.py``: two passes over the file), passing the program to ``write``. Raises
+    ``windowed.WindowMismatch`` where the run must go whole (the caller drops what was
+    written, and runs ``post_process_full``)."""
+    from postproc.emit.tooltable import known_tool_lengths, program_tool_length, read_tool_table
+    from postproc.stream import stream_program
+    from postproc.windowed import WINDOW_POSES
+
+    started = time.perf_counter(), time.process_time()
+    table = read_tool_table(options.tools) if options.tools is not None else None
+
+    def tool_lengths(skeleton):
+        lengths = known_tool_lengths(skeleton, table, options.tool_length)
+        return lengths, program_tool_length(machine, skeleton, lengths, options.tool_length)
+
+    read_options = dict(policy=options.policy, arc_convention=options.arc_convention,
+                        normalize_axes=options.normalize_axes, msys=options.msys)
+    meta = dict(spindle=options.spindle,
+                spindle_check="warn" if options.policy == "lenient" else "error")
+    from postproc.windowed import MARGIN
+
+    skeleton, figures = stream_program(
+        Path(cl_path), machine, read_options=read_options, diag=diag, tool=options.tool,
+        tool_lengths=tool_lengths, meta=meta, write=write,
+        window=options.window or WINDOW_POSES, margin=MARGIN)
+    seconds = {"stream": time.perf_counter() - started[0]}
+    cpu = {"stream": time.process_time() - started[1]}
+    return _windowed_result(machine, None, skeleton, figures, seconds, cpu)
 
 
 def post_process(cl_path: Path, machine, error_map, options: RunOptions,

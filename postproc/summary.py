@@ -137,10 +137,16 @@ def run_summary(result, machine, *, output: str, warnings: int) -> RunSummary:
                                  None if lim is None else float(lim[0]),
                                  None if lim is None else float(lim[1])))
     tools = tuple(e.tool for e in toolpath.events if isinstance(e, ToolChange))
-    cut, rapid, length = cycle_minutes(np.asarray(toolpath.positions, float),
-                                       np.asarray(toolpath.feeds, float),
-                                       float(machine.controller.rapid_feed))
-    return RunSummary(output, result.program.count("\n"), len(toolpath), tools,
+    figures = getattr(result, "figures", None)  # a windowed run's, summed by window
+    if figures is not None:
+        (cut, rapid, length), blocks, poses = figures["cycle"], figures["lines"], \
+            figures["poses"]
+    else:
+        cut, rapid, length = cycle_minutes(np.asarray(toolpath.positions, float),
+                                           np.asarray(toolpath.feeds, float),
+                                           float(machine.controller.rapid_feed))
+        blocks, poses = result.program.count("\n"), len(toolpath)
+    return RunSummary(output, blocks, poses, tools,
                       tuple(travel), cut, rapid, length, warnings,
                       {k: round(v, 4) for k, v in result.seconds.items()})
 

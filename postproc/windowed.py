@@ -37,33 +37,53 @@ def plain_poses(toolpath, machine, singular: np.ndarray | None = None) -> np.nda
     """(N,) bool: pose i and the move to it are a plain feed move (no event before it,
     not on an arc or a cycle, not of zero length, not singular (``singular`` (N,) bool)),
     where nothing of the emitter or the branch choice looks across poses."""
-    from postproc.parse.records import MoveKind, arc_table
-
-    kinds = np.asarray(toolpath.kinds)
-    n = kinds.size
-    plain = kinds == MoveKind.FEED
-    events = np.array([e.index for e in toolpath.events], dtype=np.int64)
-    if events.size:
-        plain[events[events < n]] = False
-    if toolpath.arcs:
-        table = arc_table(toolpath.arcs)
-        edge = np.zeros(n + 1, dtype=np.int64)
-        np.add.at(edge, np.maximum(table.start_index - 1, 0), 1)
-        np.add.at(edge, np.minimum(table.end_index + 1, n), -1)
-        plain &= np.cumsum(edge)[:n] == 0
-    moved = np.ones(n, dtype=bool)  # a move of zero length has no row of its own
-    pos, axes = np.asarray(toolpath.positions, float), np.asarray(toolpath.axes, float)
-    moved[1:] = np.any(pos[1:] != pos[:-1], axis=1) | np.any(axes[1:] != axes[:-1], axis=1)
-    plain &= moved
+    plain = plain_moves(machine, np.asarray(toolpath.kinds), np.asarray(toolpath.positions),
+                        np.asarray(toolpath.axes))
     if singular is not None:  # a held angle is bridged across its whole singular stretch
         plain &= ~singular
+    return without_events_and_arcs(plain, toolpath.events, toolpath.arcs)
+
+
+def plain_moves(machine, kinds: np.ndarray, positions: np.ndarray, axes: np.ndarray,
+                before: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """The part of :func:`plain_poses` that looks at the moves alone (kinds (N,),
+    positions and axes (N, 3)); ``before``: (position, axis) (3,) of the pose before the
+    first, when the moves continue a path."""
+    from postproc.parse.records import MoveKind
+
+    n = kinds.size
+    plain = kinds == MoveKind.FEED
+    if before is not None:
+        positions = np.vstack([before[0][None, :], positions])
+        axes = np.vstack([before[1][None, :], axes])
+    pos, ax = positions, axes
+    moved = np.any(pos[1:] != pos[:-1], axis=1) | np.any(ax[1:] != ax[:-1], axis=1)
+    same = np.all(ax[1:] == ax[:-1], axis=1)
+    if before is None:  # the first pose: no move of zero length, no stretch before
+        moved, same = np.concatenate([[True], moved]), np.concatenate([[False], same])
+    plain &= moved  # a move of zero length has no row of its own
     if any(a.rotary for a in machine.axes) and machine.controller.work_plane:
         # no seam inside an indexed stretch (a tilted work plane may be open there)
-        axes = np.asarray(toolpath.axes, float)
-        same = np.zeros(n, dtype=bool)
-        same[1:] = np.all(axes[1:] == axes[:-1], axis=1)
-        upright = np.all(axes == (0.0, 0.0, 1.0), axis=1)
+        upright = np.all(ax[len(ax) - n:] == (0.0, 0.0, 1.0), axis=1)
         plain &= ~same | upright
+    return plain
+
+
+def without_events_and_arcs(plain: np.ndarray, events, arcs, offset: int = 0) -> np.ndarray:
+    """``plain`` (in place) without the poses an event comes before, nor those of an
+    arc's points and its ends (``offset``: the index of ``plain[0]`` in the path)."""
+    from postproc.parse.records import arc_table
+
+    n = plain.size
+    at = np.array([e.index for e in events], dtype=np.int64) - offset
+    at = at[(at >= 0) & (at < n)]
+    plain[at] = False
+    if arcs:
+        table = arc_table(tuple(arcs))
+        edge = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(edge, np.clip(table.start_index - 1 - offset, 0, n), 1)
+        np.add.at(edge, np.clip(table.end_index + 1 - offset, 0, n), -1)
+        plain &= np.cumsum(edge)[:n] == 0
     return plain
 
 
@@ -89,11 +109,19 @@ def seams(toolpath, machine, window: int, margin: int) -> list[int]:
     if n <= window + 2 * margin + 2:
         return []
     singular = singular_poses(machine, toolpath)
+    return seams_of(plain_poses(toolpath, machine, singular), singular, window, margin)
+
+
+def seams_of(plain: np.ndarray, singular: np.ndarray | None, window: int, margin: int
+             ) -> list[int]:
+    """:func:`seams` of a path's :func:`plain_poses` and singular flags (N,) bool."""
+    n = plain.size
+    if n <= window + 2 * margin + 2:
+        return []
     first = 0
     if singular is not None and singular.any():
         first = int(np.argmin(singular)) if not singular.all() else 0
-    plain = plain_poses(toolpath, machine, singular).astype(np.int64)
-    run = np.concatenate([[0], np.cumsum(plain)])
+    run = np.concatenate([[0], np.cumsum(plain.astype(np.int64))])
     at = np.arange(margin + 1, n - margin - 1)
     ok = at[run[at + margin + 1] - run[at - margin - 1] == 2 * margin + 2]
     ok = ok[ok > first + margin]
@@ -139,33 +167,65 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
                      window: int = WINDOW_POSES, margin: int = MARGIN) -> dict:
     """Solve, linearise and emit ``toolpath`` (parsed, whole) window by window, passing
     the program's text to ``write`` in order. ``meta``: what the pipeline puts into the
-    joints' meta (tool lengths, spindle, spindle check). Returns the run's figures:
-    ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges, ``windows``.
+    joints' meta (tool lengths, spindle, spindle check). Returns the run's figures
+    (:func:`run_windows`).
 
     Raises WindowMismatch where windows cannot give the whole run's bytes, possibly
     after windows were passed to ``write`` (the caller drops them: the pipeline collects
     them, and a file would be a temporary one); UserError as the whole run does.
     ``margin`` >= 3: the overlap check starts at an overlap's third pose."""
-    from postproc.emit.program import program_pieces
     from postproc.emit.verify import safe_envelope
-    from postproc.kinematics import linearize, solve_joints
 
     if margin < 3 or window < 1:
         raise ValueError("windows need window >= 1 and margin >= 3")
-    cuts = seams(toolpath, machine, window, margin)
-    n = len(toolpath)
+    singular = singular_poses(machine, toolpath)
+    note_path(machine, diag, singular, toolpath.source, lambda i: int(toolpath.lines[i]))
+    cuts = (seams_of(plain_poses(toolpath, machine, singular), singular, window, margin)
+            if len(toolpath) > window + 2 * margin + 2 else [])
+    return run_windows(machine, len(toolpath), cuts, safe_envelope(toolpath),
+                       lambda s, e: window_toolpath(toolpath, s, e), diag=diag,
+                       tool_length=tool_length, meta=meta, write=write, margin=margin)
+
+
+def note_path(machine, diag: Diagnostics, singular: np.ndarray | None, source: str,
+              line_of: Callable[[int], int]) -> None:
+    """The notes the whole run's solve gives of the whole path (the windows' own notes
+    count their windows only and are not told): the singular poses (``line_of(i)``: the
+    CL line of pose i)."""
+    from postproc.diagnostics import Location
+    from postproc.kinematics.solve import note_singular
+
+    if singular is not None and singular.any():
+        i = int(np.argmax(singular))
+        note_singular(machine, diag, int(singular.sum()), singular.size,
+                      Location(source, line_of(i)))
+
+
+def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
+                diag: Diagnostics, tool_length: float, meta: dict,
+                write: Callable[[bytes], None], margin: int) -> dict:
+    """The windows of a path of ``n`` poses cut at ``cuts`` (:func:`seams`), each
+    toolpath ``get(s, e)`` (poses s..e-1, asked for in order), written to ``write``.
+    Returns ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges,
+    ``ranges`` (the program check's axis word ranges), ``cycle`` (cutting minutes,
+    rapid minutes, cutting mm) and ``windows``."""
+    from postproc.emit.program import program_pieces
+    from postproc.kinematics import linearize, solve_joints
+    from postproc.summary import cycle_minutes
+
+    rapid_feed = float(machine.controller.rapid_feed)
     bounds = [0, *cuts, n]
-    envelope = safe_envelope(toolpath)
     prev = None
     context, ordinal = None, 0
-    tail: bytes = b""  # the previous window's text from the pose after its overlap start
+    tail: bytes = b""  # the previous window's text from its overlap's third pose
     tail_from = -1  # ... the whole path's pose that text starts at
-    figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1}
+    figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1,
+               "cycle": (0.0, 0.0, 0.0)}
     for k in range(len(bounds) - 1):
         a, b = bounds[k], bounds[k + 1]
         s = max(0, a - margin)
         e = min(n, b + margin + 1) if b < n else n
-        part = window_toolpath(toolpath, s, e)
+        part = get(s, e)
         wdiag = Diagnostics(quiet=True)
         joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
         part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
@@ -182,24 +242,23 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
         if k > 0:  # the overlap's rows, as the window before wrote them
             if data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[0])] \
                     != tail:
-                raise WindowMismatch(f"the window from CL line {int(toolpath.lines[a])} "
-                                     "does not continue the one before it")
+                raise WindowMismatch(f"the window from CL line {int(part.lines[spec.rows[0]])}"
+                                     " does not continue the one before it")
         kept, ordinal = spec.kept(data)
         if b < n:
             tail_from = b - margin + 2
             tail = data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[1])]
         context = spec.next_context
-        _forward(wdiag, diag, notes=k == 0)
+        _forward(wdiag, diag)
         check_window(kept, machine, part, joints, figures)
         write(kept)
         figures["lines"] += kept.count(b"\n")
         lo, hi = spec.rows
-        rows = joints.joints[lo:hi]
-        if rows.size:
-            low, high = rows.min(axis=0), rows.max(axis=0)
-            figures["low"] = low if figures["low"] is None else np.minimum(figures["low"], low)
-            figures["high"] = high if figures["high"] is None else np.maximum(
-                figures["high"], high)
+        _add_ranges(figures, joints.joints[lo:hi])
+        first = max(lo - 1, 0)  # the move into the window's first pose is its own
+        got = cycle_minutes(np.asarray(part.positions[first:hi], float),
+                            np.asarray(part.feeds[first:hi], float), rapid_feed)
+        figures["cycle"] = tuple(x + y for x, y in zip(figures["cycle"], got, strict=True))
         figures["poses"] += hi - lo
     added = figures["poses"] - n
     if added:
@@ -207,14 +266,18 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
     return figures
 
 
-def _forward(wdiag: Diagnostics, diag: Diagnostics, notes: bool) -> None:
-    """A window's warnings, each once, and (``notes``) the first window's notes, but for
-    the counts of one window that the run reports in all."""
+def _add_ranges(figures: dict, rows: np.ndarray) -> None:
+    if rows.size:
+        low, high = rows.min(axis=0), rows.max(axis=0)
+        figures["low"] = low if figures["low"] is None else np.minimum(figures["low"], low)
+        figures["high"] = high if figures["high"] is None else np.maximum(figures["high"], high)
+
+
+def _forward(wdiag: Diagnostics, diag: Diagnostics) -> None:
+    """A window's warnings, each once (its notes count one window: not told)."""
     for message in wdiag.messages:
         warning = ": warning: " in message or message.startswith("warning: ")
-        if not (warning or notes) or "linearisation added" in message:
-            continue
-        if message not in diag.messages:
+        if warning and message not in diag.messages:
             diag.forward(message)
 
 

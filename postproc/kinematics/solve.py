@@ -185,17 +185,8 @@ def solve_joints(
     meta["singular_count"] = int(singular.sum())
     meta["reconfigure_count"] = int(reconfigure.sum())
     if diag is not None and meta["singular_count"]:
-        first = machine.axes[geo.rotary[0]].letter
-        if meta["singular_count"] == len(singular):
-            diag.note(f"the tool axis stays along the {first} axis throughout (a 3-axis"
-                      f" toolpath): {first} keeps its angle")
-        else:
-            diag.note(
-                f"the tool axis passes within {machine.singular_cone_deg:g} deg of the"
-                f" {first} axis at {meta['singular_count']} point(s): {first} keeps its"
-                " angle there rather than spin round",
-                _where(toolpath, int(np.argmax(singular))),
-            )
+        note_singular(machine, diag, meta["singular_count"], len(singular),
+                      _where(toolpath, int(np.argmax(singular))))
     if diag is not None and meta["reconfigure_count"]:
         diag.warn(
             f"{meta['reconfigure_count']} rotary reconfiguration(s): the continuous solution"
@@ -211,6 +202,20 @@ def solve_joints(
         tool_length=length,
         meta=meta,
     )
+
+
+def note_singular(machine: Machine, diag: Diagnostics, count: int, n: int,
+                  where: Location) -> None:
+    """The note of ``count`` of ``n`` poses inside the singular cone (``where``: the
+    first), where the first rotary axis keeps its angle."""
+    first = machine.axes[rotary_geometry(machine).rotary[0]].letter
+    if count == n:
+        diag.note(f"the tool axis stays along the {first} axis throughout (a 3-axis"
+                  f" toolpath): {first} keeps its angle")
+    else:
+        diag.note(f"the tool axis passes within {machine.singular_cone_deg:g} deg of the"
+                  f" {first} axis at {count} point(s): {first} keeps its angle there rather"
+                  " than spin round", where)
 
 
 def _onto_limits(values: np.ndarray, rule: AxisRule, slack: float, turns: bool = True

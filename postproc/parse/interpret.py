@@ -74,6 +74,8 @@ class Interpreter(ArcMoves, ModalStatements):
         # output
         self.count = 0
         self.chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        # (lo, hi) (3,) of the positions of chunks taken out by :meth:`take`, or None
+        self.taken_span: tuple[np.ndarray, np.ndarray] | None = None
         self.events: list[rec.Event] = []
         self.arcs: list[rec.Arc] = []
         self.large_sweeps = 0
@@ -421,11 +423,38 @@ class Interpreter(ArcMoves, ModalStatements):
                                 int(lines[np.argmax(bad)]))
 
     def _check_inch_plausible(self) -> None:
-        evidence = _inch_evidence(self.fast_cut, self.chunks)
+        evidence = _inch_evidence(self.fast_cut, self.chunks, self.taken_span)
         if evidence:
             self.diag.warn("the file says UNITS/INCHES but its data look like millimetres: "
                            + "; ".join(evidence) + ". The file's units are followed: check "
                            "UNITS and the CAM system's output units", None)
+
+    def take(self) -> tuple[np.ndarray, ...] | None:
+        """The moves read since the last call, taken out of the chunks (positions, axes,
+        feeds, kinds, lines; None: none), after :meth:`check_complete`'s overflow check
+        of them; the file's span is kept for the inch check of :meth:`finish`."""
+        if not self.chunks:
+            return None
+        chunks = self.chunks
+        self.chunks = []
+        pending, self.pending_arc = self.pending_arc, None
+        try:
+            self.chunks = chunks
+            self.check_complete()
+        finally:
+            self.chunks, self.pending_arc = [], pending
+        parts = [list(c) for c in chunks]
+        del chunks
+        got = (_concat(parts, 0), _concat(parts, 1), _concat(parts, 2),
+               _concat(parts, 3).astype(np.uint8, copy=False),
+               _concat(parts, 4).astype(np.int32, copy=False))
+        if len(got[0]):
+            span = (got[0].min(axis=0), got[0].max(axis=0))
+            if self.taken_span is not None:
+                span = (np.minimum(span[0], self.taken_span[0]),
+                        np.maximum(span[1], self.taken_span[1]))
+            self.taken_span = span
+        return got
 
     def finish(self, source: str) -> rec.Toolpath:
         """The toolpath (call :meth:`check_complete` first)."""
@@ -469,16 +498,20 @@ IMPLAUSIBLE_CUTTING_SPEED = 3000.0
 IMPLAUSIBLE_SPAN = 2500.0
 
 
-def _inch_evidence(fast_cut, chunks) -> list[str]:
-    """Why a file that says inches looks like millimetres (empty: it does not)."""
+def _inch_evidence(fast_cut, chunks, taken=None) -> list[str]:
+    """Why a file that says inches looks like millimetres (empty: it does not);
+    ``taken``: (lo, hi) of the positions already taken out of the chunks."""
     evidence = []
     if fast_cut is not None and fast_cut[0] > IMPLAUSIBLE_CUTTING_SPEED:
         speed, d, rpm, line = fast_cut
         evidence.append(f"a {d:g} in cutter at {rpm:g} rpm (line {line}) would cut at "
                         f"{speed:,.0f} m/min ({speed / INCH:,.0f} m/min if the data are mm)")
-    if chunks:
-        lo = np.min([c[0].min(axis=0) for c in chunks], axis=0)
-        hi = np.max([c[0].max(axis=0) for c in chunks], axis=0)
+    if chunks or taken is not None:
+        spans = [(c[0].min(axis=0), c[0].max(axis=0)) for c in chunks if len(c[0])]
+        if taken is not None:
+            spans.append(taken)
+        lo = np.min([a for a, _ in spans], axis=0) if spans else np.zeros(3)
+        hi = np.max([b for _, b in spans], axis=0) if spans else np.zeros(3)
         span = hi - lo
         k = int(np.argmax(span))
         if span[k] > IMPLAUSIBLE_SPAN:

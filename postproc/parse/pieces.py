@@ -141,6 +141,69 @@ def read_in_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
                         Location(source)) from None
 
 
+def toolpath_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
+                    arc_convention: str | None = None, normalize_axes: bool = False,
+                    chord_tolerance: float = 0.001, msys: str = "first",
+                    piece_bytes: int = rd.PIECE_BYTES):
+    """The toolpath of ``path`` as it is read, piece by piece: Toolpaths of the moves of
+    each piece, whose events and arcs (those the piece's lines made) keep the indices of
+    the whole path; the pieces joined are ``read_toolpath``'s toolpath. Raises
+    UserError as ``read_toolpath`` does (a file without moves: after its last piece)."""
+    source = str(path)
+    rd.check_options(policy, arc_convention, chord_tolerance, msys)
+    try:
+        encoding = _encoding(path)
+        with open(path, "rb") as f:
+            head_bytes = f.read(4 * HEAD)
+        size = path.stat().st_size
+    except OSError as err:
+        raise UserError(f"cannot read the CL file: {err.strerror or err}",
+                        Location(source)) from None
+    head = head_bytes.decode(encoding, errors="ignore")[:HEAD]
+    detected = (detect_cam_system(head), _units(head, path))
+    reader = rd._Reader("", source, diag, policy, arc_convention, normalize_axes,
+                        chord_tolerance, msys, detected=detected, size=size)
+    interp = reader.interp
+    events = arcs = count = 0  # taken so far
+
+    def piece(got) -> Toolpath:
+        nonlocal events, arcs, count
+        pos, axes, feeds, kinds, lines = got
+        out = Toolpath(source=source, positions=pos, axes=axes, feeds=feeds, kinds=kinds,
+                       lines=lines, events=tuple(interp.events[events:]),
+                       arcs=tuple(interp.arcs[arcs:]), start=interp.start,
+                       part_name=interp.part_name, units=interp.units,
+                       cam_system=interp.cam_system)
+        events, arcs, count = len(interp.events), len(interp.arcs), count + len(pos)
+        return out
+
+    try:
+        with np.errstate(all="ignore"):
+            try:
+                for data in _blocks(path, piece_bytes, continued=True):
+                    base = len(reader.lines)
+                    lines = rd.split_lines(data.decode(encoding))
+                    del data
+                    reader.lines = PieceLines(lines, base) if base else lines
+                    reader.base = base
+                    reader._loop()
+                    got = interp.take()
+                    if got is not None:
+                        yield piece(got)
+                interp.check_complete()
+            except rd.LineError as err:
+                raise reader._line_error(err) from None
+            reader.lines = []
+            last = interp.finish(source)
+    except OSError as err:
+        raise UserError(f"cannot read the CL file: {err.strerror or err}",
+                        Location(source)) from None
+    if not count + len(last):
+        rd.require_moves(last, policy, source, True)  # a file without moves: the error
+    if len(last) or len(interp.events) > events or len(interp.arcs) > arcs:
+        yield piece((last.positions, last.axes, last.feeds, last.kinds, last.lines))
+
+
 def _read(pieces, encoding, size, detected, source, diag, policy, arc_convention,
           normalize_axes, chord_tolerance, msys, require_motion) -> Toolpath:
     def new_reader():

@@ -1,0 +1,100 @@
+"""Streaming runs (``postproc/stream.py``): the file read twice in pieces, the program
+written window by window, byte for byte the whole run's (or refused)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from postproc.diagnostics import Diagnostics, UserError
+from postproc.pipeline import RunOptions, load_setup, post_process_full, post_stream
+from postproc.windowed import WindowMismatch
+
+from helpers import CORPUS, REPO, SAMPLES, corpus_files, need_corpus, run_cli
+
+MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
+CORPUS_2 = CORPUS.with_name("cl-2")
+
+
+def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
+              margin: int = 4):
+    """(whole program or None when it does not post, streamed program or None when
+    refused, windows), in pieces of ``piece_bytes`` and with seams ``margin`` poses from
+    anything that looks across poses."""
+    import postproc.stream as stream
+    import postproc.windowed as windowed
+
+    machine, _ = load_setup(machine_name, RunOptions())
+    try:
+        whole = post_process_full(path, machine, None, RunOptions(),
+                                  Diagnostics(quiet=True)).program
+    except UserError:
+        return None, None, 0
+    out: list[bytes] = []
+    real = stream.stream_program
+
+    def small_pieces(*args, **kwargs):
+        return real(*args, **dict(kwargs, piece_bytes=piece_bytes))
+
+    stream.stream_program = small_pieces
+    kept_margin, windowed.MARGIN = windowed.MARGIN, margin
+    try:
+        result = post_stream(path, machine, RunOptions(window=window),
+                             Diagnostics(quiet=True), out.append)
+    except WindowMismatch:
+        return whole, None, 0
+    finally:
+        stream.stream_program = real
+        windowed.MARGIN = kept_margin
+    assert result.program is None
+    return whole, b"".join(out).decode("utf-8"), result.figures["windows"]
+
+
+@pytest.mark.parametrize("machine", MACHINES)
+@pytest.mark.parametrize("sample", sorted(p.name for p in SAMPLES.glob("*.cls")))
+def test_samples_streamed_equal_the_whole_run(sample, machine):
+    whole, got, _ = _streamed(SAMPLES / sample, machine, 5, 300)
+    if whole is not None and got is not None:
+        assert got == whole
+
+
+def test_a_five_axis_sample_streams_in_many_pieces_and_windows():
+    whole, got, windows = _streamed(SAMPLES / "impeller-5axis.cls", "xyzac-trt", 4, 97)
+    assert got is not None and windows > 10
+    assert got == whole
+
+
+@pytest.mark.parametrize("machine", ["generic-3axis", "hermle-c42", "xyzac-trt"])
+def test_corpus_streamed_equal_the_whole_run(machine):
+    need_corpus()
+    files = corpus_files()
+    if CORPUS_2.is_dir():
+        files += sorted(p for p in CORPUS_2.iterdir() if p.is_file() and p.name != "SOURCES.md")
+    streamed = 0
+    for path in files:
+        whole, got, windows = _streamed(path, machine, 9, 1500)
+        if whole is None or got is None:
+            continue
+        assert got == whole, path.name
+        streamed += windows > 1
+    assert streamed >= 1
+
+
+def test_cli_streams_into_the_output_file(tmp_path):
+    cl = SAMPLES / "impeller-5axis.cls"
+    whole = run_cli("run", str(cl), "--machine", "xyzac-trt", "-o", str(tmp_path / "a.ngc"))
+    streamed = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "4",
+                       "-o", str(tmp_path / "b.ngc"))
+    assert whole.returncode == 0 and streamed.returncode == 0, streamed.stderr
+    assert (tmp_path / "a.ngc").read_bytes() == (tmp_path / "b.ngc").read_bytes()
+    # the summary is the whole run's, but for the file's name
+    assert whole.stderr.replace("a.ngc", "b.ngc") == streamed.stderr
+    drilled = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
+                      "--window-poses", "4", "-o", str(tmp_path / "c.nc"))
+    assert drilled.returncode == 0
+    assert "posted whole (drilling cycles are not windowed yet)" in drilled.stderr
+    run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
+            "-o", str(tmp_path / "d.nc"))
+    assert (tmp_path / "c.nc").read_bytes() == (tmp_path / "d.nc").read_bytes()
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left
