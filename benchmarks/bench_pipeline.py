@@ -41,11 +41,21 @@ errors = {errors!r}
 options = RunOptions(errors=Path(errors) if errors else None, window={window!r})
 machine, error_map = load_setup({machine!r}, options)
 setup = time.perf_counter() - t0
-result = post_process_full(Path({cl!r}), machine, error_map, options, Diagnostics(quiet=True))
-t1 = time.perf_counter()
-write_output(result.program, Path({out!r}))
+if {stream!r}:
+    from postproc.cli_support import atomic_output
+    from postproc.pipeline import post_stream
+    with atomic_output(Path({out!r})) as handle:
+        result = post_stream(Path({cl!r}), machine, options, Diagnostics(quiet=True),
+                             handle.write)
+    t1 = time.perf_counter()
+else:
+    result = post_process_full(Path({cl!r}), machine, error_map, options,
+                               Diagnostics(quiet=True))
+    t1 = time.perf_counter()
+    write_output(result.program, Path({out!r}))
 seconds = dict(setup=setup, **result.seconds, write=time.perf_counter() - t1)
-print(json.dumps(dict(seconds=seconds, cpu=result.cpu_seconds, poses=len(result.toolpath),
+poses = result.figures["n"] if result.program is None else len(result.toolpath)
+print(json.dumps(dict(seconds=seconds, cpu=result.cpu_seconds, poses=poses,
                       rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
 """
 
@@ -69,6 +79,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--window-poses", type=int, default=None,
                     help="run window by window (postproc/windowed.py), this many CL points each")
+    ap.add_argument("--stream", action="store_true",
+                    help="with --window-poses: stream (postproc/stream.py: the file read "
+                    "twice in pieces, the program written as it is made)")
     ap.add_argument("--keep", type=Path, default=None, help="copy the program here")
     ap.add_argument("--runs", type=int, default=3, help="report the best of this many")
     args = ap.parse_args()
@@ -82,7 +95,7 @@ def main() -> None:
             subprocess.run([sys.executable, "-m", "postproc", "errors", "synth", "--machine",
                             args.machine, "--seed", "3", "-o", emap], check=True)
         code = CHILD.format(errors=emap, machine=args.machine, cl=str(cl), out=str(out),
-                            window=args.window_poses)
+                            window=args.window_poses, stream=args.stream)
         runs = []
         for _ in range(args.runs):
             t0 = time.perf_counter()

@@ -81,8 +81,9 @@ def run(
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)
     diag = Diagnostics(quiet=quiet)
-    if window is not None and output is not None and error_map is None:
-        result = _streamed(cl_file, mach, options, diag, output, follow_symlinks)
+    if window is not None and output is not None and (error_map is None
+                                                      or options.optimizer == "newton"):
+        result = _streamed(cl_file, mach, error_map, options, diag, output, follow_symlinks)
     else:
         with progress.stage_bar(progress.wanted(quiet)) as on_stage:
             result = post_process_full(cl_file, mach, error_map, options, diag,
@@ -94,7 +95,7 @@ def run(
         print(summary.format(), file=sys.stderr)
 
 
-def _streamed(cl_file: Path, mach, options, diag: Diagnostics, output: Path,
+def _streamed(cl_file: Path, mach, error_map, options, diag: Diagnostics, output: Path,
               follow_symlinks: bool):
     """``run --window-poses N -o FILE``: the program streamed into the output file
     (``pipeline.post_stream``), or posted whole where windows cannot give it."""
@@ -103,13 +104,13 @@ def _streamed(cl_file: Path, mach, options, diag: Diagnostics, output: Path,
 
     with atomic_output(output, inputs=(cl_file,), follow_symlinks=follow_symlinks) as handle:
         try:
-            return post_stream(cl_file, mach, options, diag, handle.write)
+            return post_stream(cl_file, mach, options, diag, handle.write, error_map)
         except WindowMismatch as err:
             diag.note(f"--window-poses: the path is posted whole ({err})")
             handle.seek(0)
             handle.truncate()
-            result = post_process_full(cl_file, mach, None, replace(options, window=None),
-                                       Diagnostics(quiet=True))
+            result = post_process_full(cl_file, mach, error_map,
+                                       replace(options, window=None), Diagnostics(quiet=True))
             handle.write(result.program.encode("utf-8"))
             return result
 

@@ -156,7 +156,8 @@ def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnosti
     from postproc.parse.records import MoveKind
     from postproc.windowed import WindowMismatch, windowed_program
 
-    why = ("compensation is not windowed yet" if error_map is not None else
+    why = (f"compensation with {options.optimizer} is not windowed (newton is)"
+           if error_map is not None and options.optimizer != "newton" else
            "drilling cycles are not windowed yet"
            if np.any(np.asarray(toolpath.kinds) == MoveKind.CYCLE) else None)
     if why is None:
@@ -165,7 +166,8 @@ def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnosti
                     spindle_check="warn" if options.policy == "lenient" else "error")
         try:
             figures = windowed_program(machine, toolpath, diag=diag, tool_length=length,
-                                       meta=meta, write=pieces.append, window=options.window)
+                                       meta=meta, write=pieces.append, window=options.window,
+                                       error_map=error_map)
         except WindowMismatch as err:
             why = str(err)
         else:
@@ -186,15 +188,16 @@ def _windowed_result(machine, program: str, toolpath, figures: dict, seconds: di
     joints = JointPath(q, machine.letters, tuple(bool(x) for x in machine.rotary_mask),
                        np.zeros(len(q), bool), np.zeros(len(q), bool), 0.0, {})
     return RunResult(program, toolpath, joints, seconds, cpu, nominal=joints,
-                     axis_ranges=figures.get("ranges", {}), parsed=toolpath, figures=figures)
+                     report=figures.get("report"), axis_ranges=figures.get("ranges", {}),
+                     parsed=toolpath, figures=figures)
 
 
 def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
-                write: Callable[[bytes], None]) -> RunResult:
+                write: Callable[[bytes], None], error_map=None) -> RunResult:
     """Post ``cl_path`` window by window without its toolpath whole (``postproc/
     stream.py``: two passes over the file), passing the program to ``write``. Raises
     ``windowed.WindowMismatch`` where the run must go whole (the caller drops what was
-    written, and runs ``post_process_full``)."""
+    written, and runs ``post_process_full``). ``error_map``: compensated with newton."""
     from postproc.emit.tooltable import known_tool_lengths, program_tool_length, read_tool_table
     from postproc.stream import stream_program
     from postproc.windowed import WINDOW_POSES
@@ -215,7 +218,7 @@ def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
     skeleton, figures = stream_program(
         Path(cl_path), machine, read_options=read_options, diag=diag, tool=options.tool,
         tool_lengths=tool_lengths, meta=meta, write=write,
-        window=options.window or WINDOW_POSES, margin=MARGIN)
+        window=options.window or WINDOW_POSES, margin=MARGIN, error_map=error_map)
     seconds = {"stream": time.perf_counter() - started[0]}
     cpu = {"stream": time.process_time() - started[1]}
     return _windowed_result(machine, None, skeleton, figures, seconds, cpu)

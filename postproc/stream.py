@@ -152,7 +152,7 @@ class _Buffer:
 def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics,
                    tool: int | None, tool_lengths: Callable, meta: dict,
                    write: Callable[[bytes], None], window: int, margin: int,
-                   piece_bytes: int | None = None) -> tuple[Toolpath, dict]:
+                   piece_bytes: int | None = None, error_map=None) -> tuple[Toolpath, dict]:
     """Post the CL file ``path`` window by window (the two passes of the module doc),
     passing the program's text to ``write``. ``tool_lengths(skeleton) -> (lengths,
     length)``: the pipeline's tool lengths of the path; ``meta``: the joints' meta of the
@@ -182,6 +182,7 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     buffer = _Buffer(toolpath_pieces(path, diag=quiet, **read_options, **extra), skeleton,
                      facts.n)
     figures = run_windows(machine, facts.n, cuts, envelope, buffer.get, diag=diag,
-                          tool_length=length, meta=meta, write=write, margin=margin)
+                          tool_length=length, meta=meta, write=write, margin=margin,
+                          error_map=error_map)
     figures["n"] = facts.n
     return skeleton, figures

@@ -164,7 +164,8 @@ def _unwrapped(machine, joints) -> np.ndarray:
 
 def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float,
                      meta: dict, write: Callable[[bytes], None],
-                     window: int = WINDOW_POSES, margin: int = MARGIN) -> dict:
+                     window: int = WINDOW_POSES, margin: int = MARGIN,
+                     error_map=None) -> dict:
     """Solve, linearise and emit ``toolpath`` (parsed, whole) window by window, passing
     the program's text to ``write`` in order. ``meta``: what the pipeline puts into the
     joints' meta (tool lengths, spindle, spindle check). Returns the run's figures
@@ -184,7 +185,8 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
             if len(toolpath) > window + 2 * margin + 2 else [])
     return run_windows(machine, len(toolpath), cuts, safe_envelope(toolpath),
                        lambda s, e: window_toolpath(toolpath, s, e), diag=diag,
-                       tool_length=tool_length, meta=meta, write=write, margin=margin)
+                       tool_length=tool_length, meta=meta, write=write, margin=margin,
+                       error_map=error_map)
 
 
 def note_path(machine, diag: Diagnostics, singular: np.ndarray | None, source: str,
@@ -203,12 +205,26 @@ def note_path(machine, diag: Diagnostics, singular: np.ndarray | None, source: s
 
 def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
                 diag: Diagnostics, tool_length: float, meta: dict,
-                write: Callable[[bytes], None], margin: int) -> dict:
+                write: Callable[[bytes], None], margin: int, error_map=None) -> dict:
     """The windows of a path of ``n`` poses cut at ``cuts`` (:func:`seams`), each
     toolpath ``get(s, e)`` (poses s..e-1, asked for in order), written to ``write``.
     Returns ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges,
     ``ranges`` (the program check's axis word ranges), ``cycle`` (cutting minutes,
-    rapid minutes, cutting mm) and ``windows``."""
+    rapid minutes, cutting mm), ``windows`` and ``report`` (the compensation's against
+    ``error_map``, newton, merged over the windows' own poses; None without a map)."""
+    args = (machine, n, cuts, envelope, get, diag, tool_length, meta, write, margin,
+            error_map)
+    if error_map is None:
+        return _run_windows(*args)
+    from postproc.compensate import jitnewton
+
+    with jitnewton.run_size(n, announce=diag.note):  # numba or numpy: by the run's size
+        return _run_windows(*args)
+
+
+def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
+                 diag: Diagnostics, tool_length: float, meta: dict,
+                 write: Callable[[bytes], None], margin: int, error_map) -> dict:
     from postproc.emit.program import program_pieces
     from postproc.kinematics import linearize, solve_joints
     from postproc.summary import cycle_minutes
@@ -220,12 +236,15 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
     tail: bytes = b""  # the previous window's text from its overlap's third pose
     tail_from = -1  # ... the whole path's pose that text starts at
     figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1,
-               "cycle": (0.0, 0.0, 0.0)}
+               "cycle": (0.0, 0.0, 0.0), "report": None}
+    reports: list = []  # (report, meta, lo, hi) of every window, compensated
     for k in range(len(bounds) - 1):
         a, b = bounds[k], bounds[k + 1]
         s = max(0, a - margin)
         e = min(n, b + margin + 1) if b < n else n
         part = get(s, e)
+        if k == 0:
+            first_part = _first_line(part)
         wdiag = Diagnostics(quiet=True)
         joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
         part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
@@ -235,6 +254,9 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
         for key in ("solved_rows", "unwrapped"):
             joints.meta.pop(key, None)
         joints.meta.update(meta)
+        if error_map is not None:
+            joints = _compensated(machine, error_map, part, joints, wdiag, reports, refined,
+                                  a - s, b - s if b < n else None)
         spec = Window(envelope, first=k == 0, last=b == n,
                       rows=(int(refined[a - s]), int(refined[b - s]) if b < n else len(part)),
                       ordinal=ordinal, context=context)
@@ -263,7 +285,40 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
     added = figures["poses"] - n
     if added:
         diag.note(f"linearisation added {added} points")
+    if error_map is not None:
+        from postproc.compensate.compensate import merged_report
+        from postproc.emit.check import check_compensation
+
+        report = figures["report"] = merged_report(reports)
+        empty = np.zeros((0, machine.k))  # (the per-pose checks ran window by window)
+        check_compensation(machine, first_part, empty, empty, report)
+        diag.note(report.summary())
     return figures
+
+
+def _first_line(part):
+    """``part`` (a window's toolpath) cut to its first pose: where the compensation's
+    whole-run check reports."""
+    return dataclasses.replace(part, positions=part.positions[:1], axes=part.axes[:1],
+                               feeds=part.feeds[:1], kinds=part.kinds[:1],
+                               lines=part.lines[:1], events=(), arcs=())
+
+
+def _compensated(machine, error_map, part, joints, wdiag: Diagnostics, reports: list,
+                 refined: np.ndarray, a: int, b: int | None):
+    """The window's joints compensated (newton), checked pose by pose; its report kept
+    for the rows the window writes (refined poses of ``a`` .. ``b``, None: to the end)."""
+    from postproc.compensate import compensate_joints
+    from postproc.compensate.compensate import kept_stats
+    from postproc.emit.check import check_compensation
+
+    nominal = joints
+    joints, report = compensate_joints(machine, error_map, part, joints, optimizer="newton",
+                                       diag=wdiag)
+    check_compensation(machine, part, nominal.joints, joints.joints, None)
+    lo, hi = int(refined[a]), int(refined[b]) if b is not None else len(part)
+    reports.append((report, kept_stats(joints.meta, lo, hi)))
+    return joints
 
 
 def _add_ranges(figures: dict, rows: np.ndarray) -> None:

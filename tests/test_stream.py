@@ -98,3 +98,25 @@ def test_cli_streams_into_the_output_file(tmp_path):
             "-o", str(tmp_path / "d.nc"))
     assert (tmp_path / "c.nc").read_bytes() == (tmp_path / "d.nc").read_bytes()
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left
+
+
+@pytest.mark.parametrize("machine", ["xyzac-trt", "hermle-c42", "dmu-65-monoblock"])
+def test_compensated_runs_stream_the_same_program_and_report(machine, tmp_path):
+    """Newton compensation window by window: the same program, and the report merged over
+    the windows' own poses says what the whole run's says."""
+    errors = tmp_path / "map.csv"
+    made = run_cli("errors", "synth", "--machine", machine, "--seed", "3", "-o", str(errors))
+    assert made.returncode == 0, made.stderr
+    cl = SAMPLES / "impeller-5axis.cls"
+    common = ("run", str(cl), "--machine", machine, "--errors", str(errors),
+              "--tool-length", "120")
+    whole = run_cli(*common, "-o", str(tmp_path / "a.nc"))
+    streamed = run_cli(*common, "--window-poses", "5", "-o", str(tmp_path / "b.nc"))
+    assert whole.returncode == 0 and streamed.returncode == 0, streamed.stderr
+    assert (tmp_path / "a.nc").read_bytes() == (tmp_path / "b.nc").read_bytes()
+
+    def report(stderr: str) -> list[str]:
+        return [line for line in stderr.splitlines() if "compensation (newton" in line]
+
+    assert report(streamed.stderr) == report(whole.stderr) and report(whole.stderr)
+    assert "posted whole" not in streamed.stderr

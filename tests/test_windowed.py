@@ -123,3 +123,24 @@ def test_cli_window_poses(tmp_path):
     bad = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "0")
     assert bad.returncode != 0 and "--window-poses 0" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("machine", ["xyzac-trt", "grob-g550"])
+def test_compensated_windows_equal_the_whole_run(machine, tmp_path):
+    from postproc.compensate import load_error_map
+
+    errors = tmp_path / "map.csv"
+    assert run_cli("errors", "synth", "--machine", machine, "--seed", "5", "-o",
+                   str(errors)).returncode == 0
+    options = RunOptions(errors=errors, tool_length=120.0)
+    mach, _ = load_setup(machine, options)
+    error_map = load_error_map(errors, mach)
+    whole = post_process_full(SAMPLES / "cone-frustum-5axis.cls", mach, error_map, options,
+                              Diagnostics(quiet=True))
+    diag = Diagnostics(quiet=True)
+    windowed = post_process_full(SAMPLES / "cone-frustum-5axis.cls", mach, error_map,
+                                 RunOptions(errors=errors, tool_length=120.0, window=6), diag)
+    assert not any("posted whole" in m for m in diag.messages)
+    assert windowed.figures["windows"] > 3
+    assert windowed.program == whole.program
+    assert windowed.report.summary() == whole.report.summary()

@@ -201,4 +201,38 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
     meta["compensation"] = report.as_dict()
     meta["compensation_held"] = held  # (N,) bool: orientation not exact (axis held)
     meta["compensation_blend"] = blend.as_dict()
+    # per pose (N,): tip (um) and orientation (urad) errors before and after, for a run
+    # that reports over part of the poses only (postproc/windowed.py)
+    meta["compensation_errors"] = (tb, ta, ob, oa)
     return replace(joints, joints=q, meta=meta), report
+
+
+def kept_stats(meta: dict, lo: int, hi: int) -> tuple:
+    """What :func:`merged_report` needs of a run's poses ``lo:hi`` (its joints' meta):
+    the max, sum of squares and count of each of ``meta["compensation_errors"]``, and the
+    held poses of ``meta["compensation_held"]``."""
+    out = []
+    for x in meta["compensation_errors"]:
+        x = x[lo:hi]
+        out.append((float(x.max()) if x.size else 0.0, float(np.dot(x, x)), int(x.size)))
+    return tuple(out), int(meta["compensation_held"][lo:hi].sum())
+
+
+def merged_report(parts: list[tuple[CompensationReport, tuple]]) -> CompensationReport | None:
+    """One report over several runs' kept poses: ``(report, kept_stats(...))`` per run
+    (max and RMS over the kept poses; evaluations per pose weighted by the poses each run
+    solved; seconds summed)."""
+    if not parts:
+        return None
+    stats = []
+    for k in range(4):
+        big = max(p[1][0][k][0] for p in parts)
+        squares = sum(p[1][0][k][1] for p in parts)
+        count = sum(p[1][0][k][2] for p in parts)
+        stats += [big, math.sqrt(squares / count) if count else 0.0]
+    solved = sum(r.poses for r, _ in parts)
+    return CompensationReport(
+        parts[0][0].optimizer, sum(p[1][0][0][2] for p in parts), *stats,
+        sum(p[1][1] for p in parts),
+        sum(r.evaluations_per_pose * r.poses for r, _ in parts) / max(solved, 1),
+        sum(r.seconds for r, _ in parts))
