@@ -81,8 +81,12 @@ def run(
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)
     diag = Diagnostics(quiet=quiet)
-    if window is not None and output is not None and (error_map is None
-                                                      or options.optimizer == "newton"):
+    if window is None and output is not None and _large(cl_file):
+        from postproc.windowed import WINDOW_POSES
+
+        options = replace(options, window=WINDOW_POSES)  # large files stream by default
+    if options.window and output is not None and (error_map is None
+                                                  or options.optimizer == "newton"):
         result = _streamed(cl_file, mach, error_map, options, diag, output, follow_symlinks)
     else:
         with progress.stage_bar(progress.wanted(quiet)) as on_stage:
@@ -93,6 +97,16 @@ def run(
         summary = run_summary(result, mach, output=str(output) if output else "stdout",
                               warnings=len(diag.warnings))
         print(summary.format(), file=sys.stderr)
+
+
+def _large(cl_file: Path) -> bool:
+    """A CL file the reader reads in pieces (``parse.reader.PIECES_ABOVE``): streamed."""
+    from postproc.parse.reader import PIECES_ABOVE
+
+    try:
+        return cl_file.stat().st_size > PIECES_ABOVE
+    except OSError:
+        return False  # the reader says why
 
 
 def _streamed(cl_file: Path, mach, error_map, options, diag: Diagnostics, output: Path,

@@ -56,7 +56,8 @@ ToolOpt = Annotated[
 WindowOpt = Annotated[
     int | None, Opt("--window-poses", help="solve and write the path in windows of about "
                     "this many CL points (the same program; posted whole where windows "
-                    "cannot give it, with a note)")
+                    "cannot give it, with a note); with -o, the file is streamed. Default: "
+                    "65536 for a CL file over 32 MB written with -o; 0: whole")
 ]
 
 
@@ -77,8 +78,9 @@ def run_options(lenient: bool, strict: bool, arc_convention: str | None,
         raise UserError(f"--tool {tool}: give a tool number, 1 or more")
     if spindle is not None and not 1.0 <= spindle <= 200_000.0:  # nan fails too
         raise UserError(f"--spindle {spindle}: give a spindle speed in rpm, 1 to 200000")
-    if window is not None and window < 1:
-        raise UserError(f"--window-poses {window}: give a number of CL points, 1 or more")
+    if window is not None and window < 0:
+        raise UserError(f"--window-poses {window}: give a number of CL points, 1 or more "
+                        "(0: the path whole)")
     return RunOptions(
         policy="strict" if strict else "lenient" if lenient else "default",
         arc_convention=arc_convention,

@@ -116,7 +116,7 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
     table = read_tool_table(options.tools) if options.tools is not None else None
     lengths = known_tool_lengths(toolpath, table, options.tool_length)
     length = program_tool_length(machine, toolpath, lengths, options.tool_length)
-    if options.window is not None:
+    if options.window:
         done = _windowed(machine, toolpath, error_map, options, diag, length, lengths)
         if done is not None:
             program, figures = done

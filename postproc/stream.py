@@ -4,10 +4,11 @@ The file is read twice in pieces (``parse/pieces.toolpath_pieces``):
 
 1. the first pass keeps what the windows take from the whole path: every event and arc
    (few), the safe envelope (a box merged piece by piece), and two flags per pose (plain
-   feed move, singular tool axis; 2 bytes a pose) for the seams;
-2. the second pass reads the moves again, keeps only the pieces the current window needs
-   (:class:`_Buffer`), and runs ``windowed.run_windows`` over them, writing each window's
-   text as it is made.
+   feed move, singular tool axis; 2 bytes a pose) for the seams; and the pieces
+   themselves while their arrays take at most KEEP_BYTES (about 4 M poses);
+2. the second pass reads the moves again (or takes the kept pieces), keeps only the
+   pieces the current window needs (:class:`_Buffer`), and runs ``windowed.run_windows``
+   over them, writing each window's text as it is made.
 
 The program is the whole run's byte for byte, or ``WindowMismatch`` is raised (as in
 ``windowed``). Peak memory: about two pieces of text and their moves, one window's work
@@ -41,8 +42,13 @@ class PathFacts:
     singular_line: int  # the CL line of the first singular pose (0: none)
 
 
-def first_pass(pieces, machine) -> PathFacts:
-    """:class:`PathFacts` of the toolpath ``pieces`` (``toolpath_pieces``)."""
+KEEP_BYTES = 256 << 20  # the first pass keeps the pieces up to this many bytes of arrays
+
+
+def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
+    """:class:`PathFacts` of the toolpath ``pieces`` (``toolpath_pieces``); ``keep``: a
+    list the pieces are put into while their arrays take at most KEEP_BYTES (emptied
+    and set to None-like ``[None]`` beyond: the second pass reads the file again)."""
     from postproc.emit.verify import safe_envelope
     from postproc.kinematics.inverse import rotary_geometry, rotary_solutions
     from postproc.windowed import plain_moves, without_events_and_arcs
@@ -54,9 +60,17 @@ def first_pass(pieces, machine) -> PathFacts:
     singular_line = 0
     first = last = before = None
     n = 0
+    kept_bytes = 0
     for piece in pieces:
         first = piece if first is None else first
         last = piece
+        if keep is not None and keep != [None]:
+            kept_bytes += sum(getattr(piece, f).nbytes for f in
+                              ("positions", "axes", "feeds", "kinds", "lines"))
+            if kept_bytes <= KEEP_BYTES:
+                keep.append(piece)
+            else:
+                keep[:] = [None]
         events += piece.events
         arcs += piece.arcs
         m = len(piece)
@@ -165,7 +179,9 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     from postproc.windowed import WindowMismatch, note_path, run_windows, seams_of
 
     extra = {} if piece_bytes is None else {"piece_bytes": piece_bytes}
-    facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra), machine)
+    kept: list = []
+    facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra), machine,
+                       kept)
     if facts.cycles:
         raise WindowMismatch("drilling cycles are not windowed yet")
     skeleton = with_default_tool(facts.skeleton, tool)
@@ -178,9 +194,9 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
         envelope = Envelope(facts.box[0] - r, facts.box[1] + np.array([r, r, 0.0]), r)
     cuts = seams_of(facts.plain, facts.singular, window, margin)
     note_path(machine, diag, facts.singular, str(path), lambda i: facts.singular_line)
-    quiet = Diagnostics(quiet=True)  # the first pass told the reader's messages
-    buffer = _Buffer(toolpath_pieces(path, diag=quiet, **read_options, **extra), skeleton,
-                     facts.n)
+    if kept == [None]:  # too many to keep: read again (the first pass told its messages)
+        kept = toolpath_pieces(path, diag=Diagnostics(quiet=True), **read_options, **extra)
+    buffer = _Buffer(kept, skeleton, facts.n)
     figures = run_windows(machine, facts.n, cuts, envelope, buffer.get, diag=diag,
                           tool_length=length, meta=meta, write=write, margin=margin,
                           error_map=error_map)

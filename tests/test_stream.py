@@ -120,3 +120,39 @@ def test_compensated_runs_stream_the_same_program_and_report(machine, tmp_path):
 
     assert report(streamed.stderr) == report(whole.stderr) and report(whole.stderr)
     assert "posted whole" not in streamed.stderr
+
+
+def test_a_path_too_long_to_keep_is_read_twice(monkeypatch):
+    """Beyond KEEP_BYTES the first pass keeps no piece and the second reads the file
+    again: the same program."""
+    import postproc.stream as stream
+
+    monkeypatch.setattr(stream, "KEEP_BYTES", 0)
+    whole, got, windows = _streamed(SAMPLES / "impeller-5axis.cls", "xyzac-trt", 4, 97)
+    assert got is not None and windows > 10
+    assert got == whole
+
+
+def test_large_files_stream_by_default(tmp_path):
+    """Over the reader's PIECES_ABOVE, ``run -o`` streams (the limit lowered in a child
+    process, which says when ``post_stream`` runs); ``--window-poses 0`` posts whole."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import postproc.parse.reader as r; r.PIECES_ABOVE = 1000\n"
+            "import postproc.pipeline as p; real = p.post_stream\n"
+            "def told(*a, **k):\n    print('STREAMED', file=sys.stderr); return real(*a, **k)\n"
+            "p.post_stream = told\n"
+            "from postproc.cli import app; sys.argv = ['postproc'] + sys.argv[1:]; app()")
+    cl = SAMPLES / "impeller-5axis.cls"
+
+    def run(*extra: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-c", code, "run", str(cl), "--machine",
+                               "xyzac-trt", *extra], capture_output=True, text=True)
+
+    streamed = run("-o", str(tmp_path / "a.ngc"))
+    assert streamed.returncode == 0, streamed.stderr
+    assert "STREAMED" in streamed.stderr
+    whole = run("--window-poses", "0", "-o", str(tmp_path / "b.ngc"))
+    assert whole.returncode == 0 and "STREAMED" not in whole.stderr
+    assert (tmp_path / "a.ngc").read_bytes() == (tmp_path / "b.ngc").read_bytes()

@@ -120,8 +120,8 @@ def test_cli_window_poses(tmp_path):
                      "--window-poses", "5")
     assert cycles.returncode == 0
     assert "posted whole (drilling cycles are not windowed yet)" in cycles.stderr
-    bad = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "0")
-    assert bad.returncode != 0 and "--window-poses 0" in bad.stderr
+    bad = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "-1")
+    assert bad.returncode != 0 and "--window-poses -1" in bad.stderr
     assert "Traceback" not in bad.stderr
 
 
