@@ -46,7 +46,7 @@ if {stream!r}:
     from postproc.pipeline import post_stream
     with atomic_output(Path({out!r})) as handle:
         result = post_stream(Path({cl!r}), machine, options, Diagnostics(quiet=True),
-                             handle.write)
+                             handle.write, error_map)
     t1 = time.perf_counter()
 else:
     result = post_process_full(Path({cl!r}), machine, error_map, options,

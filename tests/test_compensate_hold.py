@@ -125,3 +125,53 @@ def test_verify_errors_passes_on_the_released_program(tmp_path):
     res = run_cli("verify", str(program), "-m", "hermle-c42", "--cl", str(CL), "--errors",
                   str(emap))
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_a_pose_share_does_not_depend_on_a_far_move(tmp_path, monkeypatch):
+    """A small share (below MIN_SHARE from the start) stays what it is whether or not a
+    move elsewhere on the path departs: windowed runs compensate part of the path at a
+    time and must get the whole run's joints. (The halving rounds zeroed every small
+    share once any move of the path departed.)"""
+    import postproc.compensate.compensate as comp
+    import postproc.compensate.hold as hold
+
+    emap_file = tmp_path / "raw3.csv"
+    assert run_cli("errors", "synth", "--machine", "hermle-c42", "--seed", "3", "--grade",
+                   "raw", "-o", str(emap_file)).returncode == 0
+    machine = load_machine("hermle-c42")
+    diag = Diagnostics(quiet=True)
+    toolpath = read_toolpath(CL, diag=diag)
+    joints = solve_joints(machine, toolpath, diag=diag)
+    toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
+    emap = load_error_map(emap_file, machine)
+    real_share, real_departing, real_blend = hold.smooth_share, hold._departing, \
+        comp.blend_holds
+    first: list[int] = []  # the first pose the solver held
+    forced: list[int] = []  # how many moves were made to depart (in the first round)
+
+    def small_first_share(swing):
+        share = real_share(swing)
+        share[0] = hold.MIN_SHARE / 2
+        return share
+
+    def far_departs(machine, model, toolpath, q, after, moves, *rest):
+        bad = real_departing(machine, model, toolpath, q, after, moves, *rest)
+        if force and not forced:  # every move well past the first held pose departs
+            far = moves > first[0] + 20
+            bad |= far
+            forced.append(int(far.sum()))
+        return bad
+
+    def blend(machine, model, toolpath, q0, q_held, after_held, held, *rest):
+        first[:] = [int(np.flatnonzero(held)[0])]
+        return real_blend(machine, model, toolpath, q0, q_held, after_held, held, *rest)
+
+    monkeypatch.setattr(hold, "smooth_share", small_first_share)
+    monkeypatch.setattr(hold, "_departing", far_departs)
+    monkeypatch.setattr(comp, "blend_holds", blend)
+    force = False
+    alone = compensate_joints(machine, emap, toolpath, joints, diag=diag)[0]
+    force = True
+    with_far = compensate_joints(machine, emap, toolpath, joints, diag=diag)[0]
+    assert forced and forced[0] > 0  # moves far from the pose departed
+    assert np.array_equal(with_far.joints[first[0]], alone.joints[first[0]])

@@ -173,8 +173,10 @@ def blend_holds(machine, model, toolpath, q0: np.ndarray, q_held: np.ndarray,
         local = local[share[local] > 0.0]
         if local.size == 0:
             break
+        # (only the halved shares: zeroing every small share here made a pose's share
+        # depend on whether any move of the whole path departed, far away or not)
         share[local] *= 0.5
-        share[share < MIN_SHARE] = 0.0
+        share[local[share[local] < MIN_SHARE]] = 0.0
     still = held.copy()
     still[cand] = share < 1.0
     applied = np.where(share > 0, share * np.where(np.isfinite(swing), swing, 0.0), 0.0)
