@@ -156,3 +156,22 @@ def test_large_files_stream_by_default(tmp_path):
     whole = run("--window-poses", "0", "-o", str(tmp_path / "b.ngc"))
     assert whole.returncode == 0 and "STREAMED" not in whole.stderr
     assert (tmp_path / "a.ngc").read_bytes() == (tmp_path / "b.ngc").read_bytes()
+
+
+def test_a_bad_pose_late_in_a_streamed_file_is_the_whole_runs_error(tmp_path):
+    """An unreachable tool axis near the end: the same located error as the whole run,
+    exit code 2, and no output file (the temporary one removed)."""
+    text = (SAMPLES / "impeller-5axis.cls").read_text()
+    last = text.rindex("GOTO/")
+    bad = text[:last] + "GOTO/60.0,-40.0,5.0,0.0,0.0,-1.0\n" + text[last:]
+    cl = tmp_path / "bad.cls"
+    cl.write_text(bad)
+    whole = run_cli("run", str(cl), "--machine", "hermle-c42", "-o", str(tmp_path / "a.h"))
+    streamed = run_cli("run", str(cl), "--machine", "hermle-c42", "--window-poses", "5",
+                       "-o", str(tmp_path / "b.h"))
+    assert whole.returncode == streamed.returncode == 2
+    error = [line for line in whole.stderr.splitlines() if ": error: " in line]
+    assert error and error == [line for line in streamed.stderr.splitlines()
+                               if ": error: " in line]
+    assert "Traceback" not in streamed.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.cls"]
