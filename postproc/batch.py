@@ -186,6 +186,11 @@ def post_file(job: Job, options: RunOptions) -> FileOutcome:
     from postproc.cli_support import write_output
 
     assert _SETUP is not None, "worker not initialised"
+    from postproc.cli_support import streamable, streamed_options
+
+    streaming = streamed_options(job.input, options, _SETUP[1], job.target)
+    if streaming.window and streamable(streaming, _SETUP[1]):
+        return stream_file(job, streaming)
     out, program = post_text(str(job.input), None, _SETUP, options)
     if program is not None:
         try:
@@ -196,6 +201,39 @@ def post_file(job: Job, options: RunOptions) -> FileOutcome:
             out.status, out.error = "failed", err.format()
         except OSError as err:
             out.status, out.error = "failed", f"{job.target}: error: {err.strerror or err}"
+    return out
+
+
+def stream_file(job: Job, options: RunOptions) -> FileOutcome:
+    """``post_file`` of a large CL file: streamed into ``job.target`` as ``run -o``
+    streams it (``cli_support.stream_to_file``); the same outcome fields."""
+    from postproc.cli_support import stream_to_file
+    from postproc.summary import run_summary
+
+    t0 = time.perf_counter()
+    machine, error_map = _SETUP
+    diag = Diagnostics(quiet=True)
+    out = FileOutcome(str(job.input), None, "failed")
+    try:
+        emap = None if error_map is None else copy.deepcopy(error_map)  # fresh counters
+        result = stream_to_file(job.input, machine, emap, options, diag, job.target)
+        summary = run_summary(result, machine, output=str(job.target),
+                              warnings=len(diag.warnings))
+        out.status, out.poses, out.lines = "ok", summary.poses, summary.blocks
+        out.summary = summary.as_dict()
+        out.output = str(job.target)
+    except UserError as err:
+        out.error = err.format()
+    except OSError as err:
+        out.error = f"{job.input}: error: {err.strerror or err}"
+    except Exception as err:  # a bug: this file's crash, not the batch's
+        out.status = "crashed"
+        tb = traceback.format_exception(err)
+        out.error = (f"{job.input}: internal error: {type(err).__name__}: {err}\n"
+                     + "".join(tb[-3:]).rstrip())
+    out.messages = list(diag.messages)
+    out.warnings = len(diag.warnings)
+    out.seconds = time.perf_counter() - t0
     return out
 
 

@@ -7,7 +7,6 @@ Bad input ends with ``file:line:col: error: ...`` and exit code 2, never a trace
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -34,7 +33,14 @@ from postproc.cli_options import (
     WindowOpt,
 )
 from postproc.cli_options import run_options as _options
-from postproc.cli_support import atomic_output, user_errors, write_output, write_target_check
+from postproc.cli_support import (
+    stream_to_file,
+    streamable,
+    streamed_options,
+    user_errors,
+    write_output,
+    write_target_check,
+)
 from postproc.diagnostics import Diagnostics
 
 _SETTINGS = dict(
@@ -81,13 +87,10 @@ def run(
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)
     diag = Diagnostics(quiet=quiet)
-    if window is None and output is not None and _large(cl_file):
-        from postproc.windowed import WINDOW_POSES
-
-        options = replace(options, window=WINDOW_POSES)  # large files stream by default
-    if options.window and output is not None and (error_map is None
-                                                  or options.optimizer == "newton"):
-        result = _streamed(cl_file, mach, error_map, options, diag, output, follow_symlinks)
+    options = streamed_options(cl_file, options, error_map, output)
+    if options.window and output is not None and streamable(options, error_map):
+        result = stream_to_file(cl_file, mach, error_map, options, diag, output,
+                                follow_symlinks=follow_symlinks)
     else:
         with progress.stage_bar(progress.wanted(quiet)) as on_stage:
             result = post_process_full(cl_file, mach, error_map, options, diag,
@@ -97,36 +100,6 @@ def run(
         summary = run_summary(result, mach, output=str(output) if output else "stdout",
                               warnings=len(diag.warnings))
         print(summary.format(), file=sys.stderr)
-
-
-def _large(cl_file: Path) -> bool:
-    """A CL file the reader reads in pieces (``parse.reader.PIECES_ABOVE``): streamed."""
-    from postproc.parse.reader import PIECES_ABOVE
-
-    try:
-        return cl_file.stat().st_size > PIECES_ABOVE
-    except OSError:
-        return False  # the reader says why
-
-
-def _streamed(cl_file: Path, mach, error_map, options, diag: Diagnostics, output: Path,
-              follow_symlinks: bool):
-    """``run --window-poses N -o FILE``: the program streamed into the output file
-    (``pipeline.post_stream``), or posted whole where windows cannot give it."""
-    from postproc.pipeline import post_process_full, post_stream
-    from postproc.windowed import WindowMismatch
-
-    with atomic_output(output, inputs=(cl_file,), follow_symlinks=follow_symlinks) as handle:
-        try:
-            return post_stream(cl_file, mach, options, diag, handle.write, error_map)
-        except WindowMismatch as err:
-            diag.note(f"--window-poses: the path is posted whole ({err})")
-            handle.seek(0)
-            handle.truncate()
-            result = post_process_full(cl_file, mach, error_map,
-                                       replace(options, window=None), Diagnostics(quiet=True))
-            handle.write(result.program.encode("utf-8"))
-            return result
 
 
 @_app.command()

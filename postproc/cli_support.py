@@ -107,6 +107,54 @@ def atomic_output(output: Path, *, inputs: tuple[Path, ...] = (),
         raise
 
 
+def streamable(options, error_map) -> bool:
+    """Whether a run can be streamed (``pipeline.post_stream``): no map, or newton."""
+    return error_map is None or options.optimizer == "newton"
+
+
+def streamed_options(cl_file: Path, options, error_map, output: Path | None):
+    """``options`` with windows of ``windowed.WINDOW_POSES`` for a CL file the reader reads
+    in pieces (over ``parse.reader.PIECES_ABOVE``) written to a file, when the user gave
+    no ``--window-poses``: large files stream by default."""
+    from dataclasses import replace
+
+    from postproc.parse.reader import PIECES_ABOVE
+    from postproc.windowed import WINDOW_POSES
+
+    if options.window is not None or output is None or not streamable(options, error_map):
+        return options
+    try:
+        large = Path(cl_file).stat().st_size > PIECES_ABOVE
+    except OSError:
+        return options  # the reader says why
+    return replace(options, window=WINDOW_POSES) if large else options
+
+
+def stream_to_file(cl_file: Path, machine, error_map, options, diag, output: Path, *,
+                   inputs: tuple[Path, ...] | None = None, follow_symlinks: bool = False):
+    """The program of ``cl_file`` streamed into ``output`` (atomically, ``pipeline.
+    post_stream``), or posted whole (with a note) where windows cannot give it; the
+    RunResult."""
+    from dataclasses import replace
+
+    from postproc.diagnostics import Diagnostics
+    from postproc.pipeline import post_process_full, post_stream
+    from postproc.windowed import WindowMismatch
+
+    inputs = (Path(cl_file),) if inputs is None else inputs
+    with atomic_output(output, inputs=inputs, follow_symlinks=follow_symlinks) as handle:
+        try:
+            return post_stream(Path(cl_file), machine, options, diag, handle.write, error_map)
+        except WindowMismatch as err:
+            diag.note(f"--window-poses: the path is posted whole ({err})")
+            handle.seek(0)
+            handle.truncate()
+            result = post_process_full(Path(cl_file), machine, error_map,
+                                       replace(options, window=None), Diagnostics(quiet=True))
+            handle.write(result.program.encode("utf-8"))
+            return result
+
+
 def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)

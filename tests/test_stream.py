@@ -175,3 +175,27 @@ def test_a_bad_pose_late_in_a_streamed_file_is_the_whole_runs_error(tmp_path):
                                if ": error: " in line]
     assert "Traceback" not in streamed.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.cls"]
+
+
+def test_batch_streams_a_large_file_into_its_output(tmp_path, monkeypatch):
+    """A batch input the reader reads in pieces is streamed into its program like
+    ``run -o`` (the limit lowered here); the program is the whole run's."""
+    import postproc.batch as batch
+    import postproc.parse.reader as reader
+
+    machine, _ = load_setup("xyzac-trt", RunOptions())
+    batch._init_worker((machine, None))
+    cl = SAMPLES / "impeller-5axis.cls"
+    whole = tmp_path / "whole.ngc"
+    outcome = batch.post_file(batch.Job(cl, whole), RunOptions())
+    assert outcome.status == "ok"
+    streamed: list = []
+    real = batch.stream_file
+    monkeypatch.setattr(batch, "stream_file",
+                        lambda job, options: streamed.append(job) or real(job, options))
+    monkeypatch.setattr(reader, "PIECES_ABOVE", 1000)
+    target = tmp_path / "streamed.ngc"
+    outcome = batch.post_file(batch.Job(cl, target), RunOptions())
+    assert streamed and outcome.status == "ok", outcome.error
+    assert target.read_bytes() == whole.read_bytes()
+    assert outcome.output == str(target) and outcome.lines == outcome.summary["blocks"]
