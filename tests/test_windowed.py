@@ -144,3 +144,30 @@ def test_compensated_windows_equal_the_whole_run(machine, tmp_path):
     assert windowed.figures["windows"] > 3
     assert windowed.program == whole.program
     assert windowed.report.summary() == whole.report.summary()
+
+
+def test_a_window_first_row_does_not_count_against_the_line_length():
+    """A window's first row states every word (it is cut away); the line-length check
+    looks at the rows the window keeps, so a profile whose max_line_length the whole
+    program just meets posts the same program in windows."""
+    machine, _ = load_setup("xyzac-trt", RunOptions())
+    path = SAMPLES / "impeller-5axis.cls"
+
+    def with_limit(limit: int):
+        ctrl = machine.controller.model_copy(update={"max_line_length": limit})
+        return machine.model_copy(update={"controller": ctrl})
+
+    whole = post_process_full(path, machine, None, RunOptions(), Diagnostics(quiet=True))
+    limit = max(len(line) for line in whole.program.splitlines())
+    while limit > 40:  # the smallest limit the whole program meets
+        try:
+            post_process_full(path, with_limit(limit - 1), None, RunOptions(),
+                              Diagnostics(quiet=True))
+        except UserError:
+            break
+        limit -= 1
+    tight = with_limit(limit)
+    diag = Diagnostics(quiet=True)
+    got = post_process_full(path, tight, None, RunOptions(window=4), diag)
+    assert got.figures is not None and got.figures["windows"] > 10
+    assert got.program == whole.program

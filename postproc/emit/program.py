@@ -503,9 +503,16 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
     else:
         body, ends = matrix.render()
     if body is not None or m:
-        longest, where = _longest_line(pieces[1:] if body is None else [body])
+        texts, offset = (pieces[1:] if body is None else [body]), 0
+        if window is not None and m:  # only the rows the window keeps (its first row
+            # states every word, where the whole program's may leave some out)
+            lo = 0 if first else window.row_of(table.src, window.rows[0])
+            hi = m if last else window.row_of(table.src, window.rows[1])
+            texts, offset = [body[int(ends[lo - 1]) if lo else 0:
+                                  int(ends[hi - 1]) if hi else 0]], lo
+        longest, where = _longest_line(texts)
         if longest > setup.max_line_length:
-            row = where
+            row = where + offset
             raise UserError(f"a motion block is {longest} characters long, over the "
                             f"profile's max_line_length {setup.max_line_length}",
                             Location(toolpath.source, int(table.line[min(row, m - 1)])))
