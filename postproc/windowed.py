@@ -13,8 +13,11 @@ overlap with the window before must come out byte for byte as that window wrote 
 where they do not (the branch choice looks further ahead than the margin: a run that
 leaves the limits later, a held angle bridged past the seam, a path that starts
 singular), :class:`WindowMismatch` is raised and the caller runs the path whole. The
-test is ``tests/test_windowed.py``: every sample and corpus file on every bundled machine,
-in windows down to a few poses, equal to the whole run.
+overlap is all that is checked: the evidence that nothing further ahead differs is the
+equality of whole and windowed programs, in ``tests/test_windowed.py`` (every sample on
+every bundled machine, every corpus file on four, in windows down to a few poses, with
+and without a map), ``tests/test_stream.py`` and the 1 M and 10 M benchmark programs
+(docs/performance.md).
 """
 
 from __future__ import annotations
