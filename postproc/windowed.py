@@ -290,12 +290,16 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         diag.note(f"linearisation added {added} points")
     if error_map is not None:
         from postproc.compensate.compensate import merged_report
+        from postproc.compensate.hold import merged_blend
         from postproc.emit.check import check_compensation
 
-        report = figures["report"] = merged_report(reports)
+        report = figures["report"] = merged_report([r[:2] for r in reports])
         empty = np.zeros((0, machine.k))  # (the per-pose checks ran window by window)
         check_compensation(machine, first_part, empty, empty, report)
         diag.note(report.summary())
+        blend = merged_blend([r[2] for r in reports])
+        if blend.candidates:
+            diag.note(blend.summary())
     return figures
 
 
@@ -320,7 +324,8 @@ def _compensated(machine, error_map, part, joints, wdiag: Diagnostics, reports: 
                                        diag=wdiag)
     check_compensation(machine, part, nominal.joints, joints.joints, None)
     lo, hi = int(refined[a]), int(refined[b]) if b is not None else len(part)
-    reports.append((report, kept_stats(joints.meta, lo, hi)))
+    blend = joints.meta.pop("compensation_blend_report")
+    reports.append((report, kept_stats(joints.meta, lo, hi), (blend, lo, hi)))
     return joints
 
 

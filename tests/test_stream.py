@@ -116,7 +116,8 @@ def test_compensated_runs_stream_the_same_program_and_report(machine, tmp_path):
     assert (tmp_path / "a.nc").read_bytes() == (tmp_path / "b.nc").read_bytes()
 
     def report(stderr: str) -> list[str]:
-        return [line for line in stderr.splitlines() if "compensation (newton" in line]
+        return [line for line in stderr.splitlines()
+                if "compensation (newton" in line or "singular cone:" in line]
 
     assert report(streamed.stderr) == report(whole.stderr) and report(whole.stderr)
     assert "posted whole" not in streamed.stderr

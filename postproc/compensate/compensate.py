@@ -201,6 +201,7 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
     meta["compensation"] = report.as_dict()
     meta["compensation_held"] = held  # (N,) bool: orientation not exact (axis held)
     meta["compensation_blend"] = blend.as_dict()
+    meta["compensation_blend_report"] = blend  # with its poses (hold.merged_blend)
     # per pose (N,): tip (um) and orientation (urad) errors before and after, for a run
     # that reports over part of the poses only (postproc/windowed.py)
     meta["compensation_errors"] = (tb, ta, ob, oa)

@@ -28,7 +28,7 @@ and the moves are measured again.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -50,9 +50,13 @@ class BlendReport:
     max_swing_released_deg: float  # the largest correction of a held axis applied
     held_min_swing_deg: float  # the smallest swing of a pose left held (inf: none)
     rounds: int  # departure checks made
+    # (candidates (M,) pose indices, share (M,), swing (M,) rad): for merged_blend
+    poses: tuple | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out.pop("poses")
+        return out
 
     def summary(self) -> str:
         need = (f"a swing of >= {self.held_min_swing_deg:.2f} deg"
@@ -120,7 +124,7 @@ def blend_holds(machine, model, toolpath, q0: np.ndarray, q_held: np.ndarray,
 
     cand = np.flatnonzero(held)
     q, after, still = q_held.copy(), after_held.copy(), held.copy()
-    empty = BlendReport(int(cand.size), 0, 0, int(cand.size), 0.0, math.inf, 0)
+    empty = blend_report(np.zeros(cand.size), np.full(cand.size, np.inf), 0, cand)
     rot = np.flatnonzero(machine.rotary_mask)
     if cand.size == 0 or rot.size != 2:
         return q, after, still, empty
@@ -179,13 +183,37 @@ def blend_holds(machine, model, toolpath, q0: np.ndarray, q_held: np.ndarray,
         share[local[share[local] < MIN_SHARE]] = 0.0
     still = held.copy()
     still[cand] = share < 1.0
+    return q, after, still, blend_report(share, swing, rounds, cand)
+
+
+def blend_report(share: np.ndarray, swing: np.ndarray, rounds: int,
+                 candidates: np.ndarray | None = None) -> BlendReport:
+    """The BlendReport of candidates with their final ``share`` and ``swing`` (rad)
+    (M,), after ``rounds`` departure checks; ``candidates`` (M,) their pose indices,
+    kept on the report's ``poses`` (not in ``as_dict``) for a run that reports over part
+    of its poses (``merged_blend``)."""
     applied = np.where(share > 0, share * np.where(np.isfinite(swing), swing, 0.0), 0.0)
     report = BlendReport(
-        int(cand.size), int((share >= 1.0).sum()), int(((share > 0) & (share < 1)).sum()),
+        int(share.size), int((share >= 1.0).sum()), int(((share > 0) & (share < 1)).sum()),
         int((share == 0).sum()), float(np.degrees(applied.max())) if applied.size else 0.0,
         float(np.degrees(swing[share == 0].min())) if (share == 0).any() else math.inf,
         rounds)
-    return q, after, still, report
+    return report if candidates is None else replace(report, poses=(candidates, share, swing))
+
+
+def merged_blend(parts: list[tuple[BlendReport, int, int]]) -> BlendReport:
+    """One BlendReport over several runs' poses ``lo:hi`` each (``(report, lo, hi)``;
+    the reports of :func:`blend_holds`); rounds: the most any run needed."""
+    shares, swings, rounds = [np.zeros(0)], [np.zeros(0)], 0
+    for report, lo, hi in parts:
+        rounds = max(rounds, report.rounds)
+        if report.poses is None:
+            continue
+        cand, share, swing = report.poses
+        inside = (cand >= lo) & (cand < hi)
+        shares.append(share[inside])
+        swings.append(swing[inside])
+    return blend_report(np.concatenate(shares), np.concatenate(swings), rounds)
 
 
 def _feed_moves(toolpath, poses: np.ndarray, n: int) -> np.ndarray:
