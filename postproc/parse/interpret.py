@@ -413,14 +413,7 @@ class Interpreter(ArcMoves, ModalStatements):
         if self.pending_arc is not None:
             raise LineError("the file ends before the GOTO that ends this arc",
                             self.pending_arc.line)
-        for pos, axes, feeds, _kinds, lines in self.chunks:
-            if np.isfinite(pos).all() and np.isfinite(axes).all() and not np.isinf(feeds).any():
-                continue  # the usual case, without the row-wise reductions
-            bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(axes).all(axis=1)
-                    & ~np.isinf(feeds))
-            if bad.any():
-                raise LineError("a coordinate or feed is out of range (overflow)",
-                                int(lines[np.argmax(bad)]))
+        _check_overflow(self.chunks)
 
     def _check_inch_plausible(self) -> None:
         evidence = _inch_evidence(self.fast_cut, self.chunks, self.taken_span)
@@ -435,14 +428,8 @@ class Interpreter(ArcMoves, ModalStatements):
         of them; the file's span is kept for the inch check of :meth:`finish`."""
         if not self.chunks:
             return None
-        chunks = self.chunks
-        self.chunks = []
-        pending, self.pending_arc = self.pending_arc, None
-        try:
-            self.chunks = chunks
-            self.check_complete()
-        finally:
-            self.chunks, self.pending_arc = [], pending
+        chunks, self.chunks = self.chunks, []
+        _check_overflow(chunks)
         parts = [list(c) for c in chunks]
         del chunks
         got = (_concat(parts, 0), _concat(parts, 1), _concat(parts, 2),
@@ -485,6 +472,18 @@ class Interpreter(ArcMoves, ModalStatements):
             source=source, positions=pos, axes=axes, feeds=feeds, kinds=kinds, lines=lines,
             events=tuple(self.events), arcs=tuple(self.arcs), start=self.start,
             part_name=self.part_name, units=self.units, cam_system=self.cam_system)
+
+
+def _check_overflow(chunks) -> None:
+    """LineError at the first move of ``chunks`` whose coordinate or feed overflowed."""
+    for pos, axes, feeds, _kinds, lines in chunks:
+        if np.isfinite(pos).all() and np.isfinite(axes).all() and not np.isinf(feeds).any():
+            continue  # the usual case, without the row-wise reductions
+        bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(axes).all(axis=1)
+                & ~np.isinf(feeds))
+        if bad.any():
+            raise LineError("a coordinate or feed is out of range (overflow)",
+                            int(lines[np.argmax(bad)]))
 
 
 def _rotate(v: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import codecs
 import gc
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -123,7 +124,37 @@ def read_in_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
                    chord_tolerance: float = 0.001, msys: str = "first",
                    require_motion: bool = True, piece_bytes: int = rd.PIECE_BYTES
                    ) -> Toolpath:
-    """``reader.read_toolpath`` of ``path``, reading its text ``piece_bytes`` at a time."""
+    """``reader.read_toolpath`` of ``path``, reading its text ``piece_bytes`` at a time:
+    the :func:`toolpath_pieces` joined."""
+    pieces = list(toolpath_pieces(path, diag=diag, policy=policy,
+                                  arc_convention=arc_convention, normalize_axes=normalize_axes,
+                                  chord_tolerance=chord_tolerance, msys=msys,
+                                  require_motion=require_motion, piece_bytes=piece_bytes))
+    last = pieces[-1]
+    events = tuple(e for p in pieces for e in p.events)
+    arcs = tuple(a for p in pieces for a in p.arcs)
+    columns = {name: [getattr(p, name) for p in pieces] for name in _MOVE_FIELDS}
+    del pieces
+    joined = {}
+    for name in _MOVE_FIELDS:  # one field at a time (peak memory: the pieces and one field)
+        parts = columns.pop(name)
+        joined[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        del parts
+    return replace(last, events=events, arcs=arcs, **joined)
+
+
+_MOVE_FIELDS = ("positions", "axes", "feeds", "kinds", "lines")
+
+
+def toolpath_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
+                    arc_convention: str | None = None, normalize_axes: bool = False,
+                    chord_tolerance: float = 0.001, msys: str = "first",
+                    require_motion: bool = True, piece_bytes: int = rd.PIECE_BYTES):
+    """The toolpath of ``path`` as it is read, piece by piece: Toolpaths of the moves of
+    each piece, whose events and arcs (those the piece's lines made) keep the indices of
+    the whole path; the pieces joined are ``read_toolpath``'s toolpath (at least one
+    piece). Raises UserError as ``read_toolpath`` does (a file without moves, with
+    ``require_motion``: after its last piece)."""
     source = str(path)
     rd.check_options(policy, arc_convention, chord_tolerance, msys)
     try:
@@ -133,107 +164,62 @@ def read_in_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
         size = path.stat().st_size
         head = head_bytes.decode(encoding, errors="ignore")[:HEAD]
         detected = (detect_cam_system(head), _units(head, path))
-        pieces = _blocks(path, piece_bytes, continued=True)
-        return _read(pieces, encoding, size, detected, source, diag, policy, arc_convention,
-                     normalize_axes, chord_tolerance, msys, require_motion)
-    except OSError as err:
-        raise UserError(f"cannot read the CL file: {err.strerror or err}",
-                        Location(source)) from None
+        reader = rd._Reader("", source, diag, policy, arc_convention, normalize_axes,
+                            chord_tolerance, msys, detected=detected, size=size)
+        interp = reader.interp
+        events = arcs = count = 0  # taken so far
 
+        def piece(got) -> Toolpath:
+            nonlocal events, arcs, count
+            pos, axes, feeds, kinds, lines = got
+            out = Toolpath(source=source, positions=pos, axes=axes, feeds=feeds,
+                           kinds=kinds, lines=lines, events=tuple(interp.events[events:]),
+                           arcs=tuple(interp.arcs[arcs:]), start=interp.start,
+                           part_name=interp.part_name, units=interp.units,
+                           cam_system=interp.cam_system)
+            events, arcs, count = len(interp.events), len(interp.arcs), count + len(pos)
+            return out
 
-def toolpath_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
-                    arc_convention: str | None = None, normalize_axes: bool = False,
-                    chord_tolerance: float = 0.001, msys: str = "first",
-                    piece_bytes: int = rd.PIECE_BYTES):
-    """The toolpath of ``path`` as it is read, piece by piece: Toolpaths of the moves of
-    each piece, whose events and arcs (those the piece's lines made) keep the indices of
-    the whole path; the pieces joined are ``read_toolpath``'s toolpath. Raises
-    UserError as ``read_toolpath`` does (a file without moves: after its last piece)."""
-    source = str(path)
-    rd.check_options(policy, arc_convention, chord_tolerance, msys)
-    try:
-        encoding = _encoding(path)
-        with open(path, "rb") as f:
-            head_bytes = f.read(4 * HEAD)
-        size = path.stat().st_size
-    except OSError as err:
-        raise UserError(f"cannot read the CL file: {err.strerror or err}",
-                        Location(source)) from None
-    head = head_bytes.decode(encoding, errors="ignore")[:HEAD]
-    detected = (detect_cam_system(head), _units(head, path))
-    reader = rd._Reader("", source, diag, policy, arc_convention, normalize_axes,
-                        chord_tolerance, msys, detected=detected, size=size)
-    interp = reader.interp
-    events = arcs = count = 0  # taken so far
+        def read_piece():
+            reader._loop()
+            return interp.take()
 
-    def piece(got) -> Toolpath:
-        nonlocal events, arcs, count
-        pos, axes, feeds, kinds, lines = got
-        out = Toolpath(source=source, positions=pos, axes=axes, feeds=feeds, kinds=kinds,
-                       lines=lines, events=tuple(interp.events[events:]),
-                       arcs=tuple(interp.arcs[arcs:]), start=interp.start,
-                       part_name=interp.part_name, units=interp.units,
-                       cam_system=interp.cam_system)
-        events, arcs, count = len(interp.events), len(interp.arcs), count + len(pos)
-        return out
+        def read_end() -> Toolpath:
+            interp.check_complete()
+            return interp.finish(source)
 
-    try:
-        with np.errstate(all="ignore"):
-            try:
-                for data in _blocks(path, piece_bytes, continued=True):
-                    base = len(reader.lines)
-                    lines = rd.split_lines(data.decode(encoding))
-                    del data
-                    reader.lines = PieceLines(lines, base) if base else lines
-                    reader.base = base
-                    reader._loop()
-                    got = interp.take()
-                    if got is not None:
-                        yield piece(got)
-                interp.check_complete()
-            except rd.LineError as err:
-                raise reader._line_error(err) from None
-            reader.lines = []
-            last = interp.finish(source)
+        for data in _blocks(path, piece_bytes, continued=True):
+            base = len(reader.lines)
+            lines = rd.split_lines(data.decode(encoding))
+            del data
+            reader.lines = PieceLines(lines, base) if base else lines
+            reader.base = base
+            got = _quietly(reader, read_piece)
+            if got is not None:
+                yield piece(got)
+        last = _quietly(reader, read_end)
     except OSError as err:
         raise UserError(f"cannot read the CL file: {err.strerror or err}",
                         Location(source)) from None
     if not count + len(last):
-        rd.require_moves(last, policy, source, True)  # a file without moves: the error
-    if len(last) or len(interp.events) > events or len(interp.arcs) > arcs:
+        rd.require_moves(last, policy, source, require_motion)  # no moves: the error
+    if len(last) or len(interp.events) > events or len(interp.arcs) > arcs or not count:
         yield piece((last.positions, last.axes, last.feeds, last.kinds, last.lines))
 
 
-def _read(pieces, encoding, size, detected, source, diag, policy, arc_convention,
-          normalize_axes, chord_tolerance, msys, require_motion) -> Toolpath:
-    def new_reader():
-        return rd._Reader("", source, diag, policy, arc_convention, normalize_axes,
-                          chord_tolerance, msys, detected=detected, size=size)
-
-    reader = None
+def _quietly(reader, work):
+    """``work()`` as the whole-file reader runs its loop: numpy's floating-point
+    warnings off (overflow is checked, not printed), the cyclic garbage collector
+    paused, a LineError turned into the located UserError. Not across a ``yield``: the
+    caller's work between pieces runs with neither."""
     collecting = gc.isenabled()
     gc.disable()
     try:
         with np.errstate(all="ignore"):
             try:
-                for piece in pieces:
-                    lines = rd.split_lines(piece.decode(encoding))
-                    del piece
-                    if reader is None:
-                        reader, base = new_reader(), 0
-                    else:
-                        base = len(reader.lines)
-                    reader.lines = PieceLines(lines, base) if base else lines
-                    reader.base = base
-                    reader._loop()
-                if reader is None:  # an empty file
-                    reader = new_reader()
-                reader.interp.check_complete()
+                return work()
             except rd.LineError as err:
                 raise reader._line_error(err) from None
-            reader.lines = []
-            toolpath = reader.interp.finish(source)
     finally:
         if collecting:
             gc.enable()
-    return rd.require_moves(toolpath, policy, source, require_motion)
