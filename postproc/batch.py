@@ -153,32 +153,44 @@ def post_text(name: str, text: str | None, setup: tuple, options: RunOptions
     ``setup = (machine, error_map)``; return its outcome and program (None on failure).
     Never raises for a problem of the file: user errors and crashes are outcomes."""
     from postproc.pipeline import post_process_full
+
+    def post(machine, emap, diag):
+        return post_process_full(Path(name), machine, emap, options, diag, text=text), ""
+
+    out, result = _outcome(name, setup, post)
+    return out, None if result is None else result.program
+
+
+def _outcome(name: str, setup: tuple, post) -> tuple[FileOutcome, object]:
+    """The outcome of ``post(machine, error_map, diag) -> (RunResult, output name)`` for
+    the input ``name``, and its RunResult (None on failure): user errors and crashes
+    become the outcome's error, never an exception."""
     from postproc.summary import run_summary
 
     t0 = time.perf_counter()
     machine, error_map = setup
     diag = Diagnostics(quiet=True)
     out = FileOutcome(name, None, "failed")
+    result = None
     try:
         emap = None if error_map is None else copy.deepcopy(error_map)  # fresh counters
-        result = post_process_full(Path(name), machine, emap, options, diag, text=text)
-        summary = run_summary(result, machine, output="", warnings=len(diag.warnings))
+        result, output = post(machine, emap, diag)
+        summary = run_summary(result, machine, output=output, warnings=len(diag.warnings))
         out.status, out.poses, out.lines = "ok", summary.poses, summary.blocks
         out.summary = summary.as_dict()
-        program: str | None = result.program
     except UserError as err:
-        out.error, program = err.format(), None
+        out.error, result = err.format(), None
     except OSError as err:
-        out.error, program = f"{name}: error: {err.strerror or err}", None
+        out.error, result = f"{name}: error: {err.strerror or err}", None
     except Exception as err:  # a bug: this file's crash, not the batch's
-        out.status, program = "crashed", None
+        out.status, result = "crashed", None
         tb = traceback.format_exception(err)
         out.error = (f"{name}: internal error: {type(err).__name__}: {err}\n"
                      + "".join(tb[-3:]).rstrip())
     out.messages = list(diag.messages)
     out.warnings = len(diag.warnings)
     out.seconds = time.perf_counter() - t0
-    return out, program
+    return out, result
 
 
 def post_file(job: Job, options: RunOptions) -> FileOutcome:
@@ -208,32 +220,14 @@ def stream_file(job: Job, options: RunOptions) -> FileOutcome:
     """``post_file`` of a large CL file: streamed into ``job.target`` as ``run -o``
     streams it (``cli_support.stream_to_file``); the same outcome fields."""
     from postproc.cli_support import stream_to_file
-    from postproc.summary import run_summary
 
-    t0 = time.perf_counter()
-    machine, error_map = _SETUP
-    diag = Diagnostics(quiet=True)
-    out = FileOutcome(str(job.input), None, "failed")
-    try:
-        emap = None if error_map is None else copy.deepcopy(error_map)  # fresh counters
-        result = stream_to_file(job.input, machine, emap, options, diag, job.target)
-        summary = run_summary(result, machine, output=str(job.target),
-                              warnings=len(diag.warnings))
-        out.status, out.poses, out.lines = "ok", summary.poses, summary.blocks
-        out.summary = summary.as_dict()
+    def post(machine, emap, diag):
+        return (stream_to_file(job.input, machine, emap, options, diag, job.target),
+                str(job.target))
+
+    out, result = _outcome(str(job.input), _SETUP, post)
+    if result is not None:
         out.output = str(job.target)
-    except UserError as err:
-        out.error = err.format()
-    except OSError as err:
-        out.error = f"{job.input}: error: {err.strerror or err}"
-    except Exception as err:  # a bug: this file's crash, not the batch's
-        out.status = "crashed"
-        tb = traceback.format_exception(err)
-        out.error = (f"{job.input}: internal error: {type(err).__name__}: {err}\n"
-                     + "".join(tb[-3:]).rstrip())
-    out.messages = list(diag.messages)
-    out.warnings = len(diag.warnings)
-    out.seconds = time.perf_counter() - t0
     return out
 
 

@@ -21,6 +21,29 @@ def corpus_files() -> list[Path]:
     return sorted(p for p in CORPUS.iterdir() if p.is_file() and p.name != "SOURCES.md")
 
 
+def every_corpus_file() -> list[Path]:
+    """The files of both corpus folders (``cl`` and ``cl-2``), provenance notes left out."""
+    files = corpus_files()
+    second = CORPUS.with_name("cl-2")
+    if second.is_dir():
+        files += sorted(p for p in second.iterdir() if p.is_file() and p.name != "SOURCES.md")
+    return files
+
+
+def whole_program(path: Path, machine_name: str):
+    """(machine, the program ``postproc run`` posts for ``path`` whole, or None when the
+    file does not post on the machine)."""
+    from postproc.diagnostics import Diagnostics, UserError
+    from postproc.pipeline import RunOptions, load_setup, post_process_full
+
+    machine, _ = load_setup(machine_name, RunOptions())
+    try:
+        return machine, post_process_full(path, machine, None, RunOptions(),
+                                          Diagnostics(quiet=True)).program
+    except UserError:
+        return machine, None
+
+
 def need_corpus() -> None:
     if not CORPUS.is_dir():
         pytest.skip(f"shared CL corpus not found at {CORPUS}")

@@ -55,7 +55,9 @@ def departure(machine, pose, toolpath, q):
     return tip, ang
 
 
-def compensated(tmp_path: Path, seed: int):
+def nominal(tmp_path: Path, seed: int):
+    """hermle-c42, a raw synthetic map of ``seed``, and the impeller solved and
+    linearised on the nominal machine."""
     emap_file = tmp_path / f"raw{seed}.csv"
     res = run_cli("errors", "synth", "--machine", "hermle-c42", "--seed", str(seed),
                   "--grade", "raw", "-o", str(emap_file))
@@ -65,8 +67,13 @@ def compensated(tmp_path: Path, seed: int):
     toolpath = read_toolpath(CL, diag=diag)
     joints = solve_joints(machine, toolpath, diag=diag)
     toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
-    emap = load_error_map(emap_file, machine)
-    out, report = compensate_joints(machine, emap, toolpath, joints, diag=diag)
+    return machine, load_error_map(emap_file, machine), toolpath, joints
+
+
+def compensated(tmp_path: Path, seed: int):
+    machine, emap, toolpath, joints = nominal(tmp_path, seed)
+    out, report = compensate_joints(machine, emap, toolpath, joints,
+                                    diag=Diagnostics(quiet=True))
     return machine, emap, toolpath, joints, out, report
 
 
@@ -135,15 +142,8 @@ def test_a_pose_share_does_not_depend_on_a_far_move(tmp_path, monkeypatch):
     import postproc.compensate.compensate as comp
     import postproc.compensate.hold as hold
 
-    emap_file = tmp_path / "raw3.csv"
-    assert run_cli("errors", "synth", "--machine", "hermle-c42", "--seed", "3", "--grade",
-                   "raw", "-o", str(emap_file)).returncode == 0
-    machine = load_machine("hermle-c42")
+    machine, emap, toolpath, joints = nominal(tmp_path, 3)
     diag = Diagnostics(quiet=True)
-    toolpath = read_toolpath(CL, diag=diag)
-    joints = solve_joints(machine, toolpath, diag=diag)
-    toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
-    emap = load_error_map(emap_file, machine)
     real_share, real_departing, real_blend = hold.smooth_share, hold._departing, \
         comp.blend_holds
     first: list[int] = []  # the first pose the solver held

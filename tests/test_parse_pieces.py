@@ -13,9 +13,7 @@ from postproc.diagnostics import Diagnostics, UserError
 from postproc.parse import read_toolpath
 from postproc.parse.pieces import PieceLines
 
-from helpers import CORPUS, SAMPLES, corpus_files, need_corpus
-
-CORPUS_2 = CORPUS.with_name("cl-2")
+from helpers import SAMPLES, every_corpus_file, need_corpus
 
 
 def _read(path: Path, piece_bytes: int | None, **options):
@@ -45,10 +43,7 @@ def _assert_same(path: Path, piece_bytes: int, **options) -> None:
 
 
 def _files() -> list[Path]:
-    files = sorted(SAMPLES.glob("*.cls")) + corpus_files()
-    if CORPUS_2.is_dir():
-        files += sorted(p for p in CORPUS_2.iterdir() if p.is_file() and p.name != "SOURCES.md")
-    return files
+    return sorted(SAMPLES.glob("*.cls")) + every_corpus_file()
 
 
 @pytest.mark.parametrize("piece_bytes", [13, 700])

@@ -7,14 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from postproc.diagnostics import Diagnostics, UserError
-from postproc.pipeline import RunOptions, load_setup, post_process_full, post_stream
+from postproc.diagnostics import Diagnostics
+from postproc.pipeline import RunOptions, load_setup, post_stream
 from postproc.windowed import WindowMismatch
 
-from helpers import CORPUS, REPO, SAMPLES, corpus_files, need_corpus, run_cli
+from helpers import REPO, SAMPLES, every_corpus_file, need_corpus, run_cli, whole_program
 
 MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
-CORPUS_2 = CORPUS.with_name("cl-2")
 
 
 def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
@@ -25,11 +24,8 @@ def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
     import postproc.stream as stream
     import postproc.windowed as windowed
 
-    machine, _ = load_setup(machine_name, RunOptions())
-    try:
-        whole = post_process_full(path, machine, None, RunOptions(),
-                                  Diagnostics(quiet=True)).program
-    except UserError:
+    machine, whole = whole_program(path, machine_name)
+    if whole is None:
         return None, None, 0
     out: list[bytes] = []
     real = stream.stream_program
@@ -68,11 +64,8 @@ def test_a_five_axis_sample_streams_in_many_pieces_and_windows():
 @pytest.mark.parametrize("machine", ["generic-3axis", "hermle-c42", "xyzac-trt"])
 def test_corpus_streamed_equal_the_whole_run(machine):
     need_corpus()
-    files = corpus_files()
-    if CORPUS_2.is_dir():
-        files += sorted(p for p in CORPUS_2.iterdir() if p.is_file() and p.name != "SOURCES.md")
     streamed = 0
-    for path in files:
+    for path in every_corpus_file():
         whole, got, windows = _streamed(path, machine, 9, 1500)
         if whole is None or got is None:
             continue

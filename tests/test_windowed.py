@@ -13,27 +13,16 @@ from postproc.parse import read_toolpath
 from postproc.pipeline import RunOptions, load_setup, post_process_full, with_default_tool
 from postproc.windowed import WindowMismatch, windowed_program
 
-from helpers import CORPUS, REPO, SAMPLES, corpus_files, need_corpus, run_cli
+from helpers import REPO, SAMPLES, every_corpus_file, need_corpus, run_cli, whole_program
 
 MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
-CORPUS_2 = CORPUS.with_name("cl-2")
-
-
-def _corpus() -> list[Path]:
-    files = corpus_files()
-    if CORPUS_2.is_dir():
-        files += sorted(p for p in CORPUS_2.iterdir() if p.is_file() and p.name != "SOURCES.md")
-    return files
 
 
 def _windowed(path: Path, machine_name: str, window: int, margin: int):
     """(whole program, windowed program or None where refused, number of windows);
     None for the whole when the file does not post on the machine."""
-    machine, _ = load_setup(machine_name, RunOptions())
-    try:
-        whole = post_process_full(path, machine, None, RunOptions(),
-                                  Diagnostics(quiet=True)).program
-    except UserError:
+    machine, whole = whole_program(path, machine_name)
+    if whole is None:
         return None, None, 0
     diag = Diagnostics(quiet=True)
     toolpath = with_default_tool(read_toolpath(path, diag=diag), None)
@@ -63,7 +52,7 @@ def test_samples_in_windows_equal_the_whole_run(sample, machine, window, margin)
 def test_corpus_in_windows_equal_the_whole_run(machine):
     need_corpus()
     windowed = 0
-    for path in _corpus():
+    for path in every_corpus_file():
         whole, got, windows = _windowed(path, machine, 7, 4)
         if whole is None or got is None:
             continue
