@@ -102,8 +102,7 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
                 on_stage(name)
 
     stage("parse")
-    read_opts = dict(diag=diag, policy=options.policy, arc_convention=options.arc_convention,
-                     normalize_axes=options.normalize_axes, msys=options.msys)
+    read_opts = dict(diag=diag, **_read_options(options))
     if text is None:
         toolpath = read_toolpath(cl_path, **read_opts)
     else:
@@ -126,8 +125,7 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
     toolpath, joints = linearize(machine, toolpath, joints, diag=diag)
     for key in ("solved_rows", "unwrapped"):  # linearisation's, no longer needed
         joints.meta.pop(key, None)
-    joints.meta.update(tool_lengths=lengths, spindle=options.spindle,
-                       spindle_check="warn" if options.policy == "lenient" else "error")
+    joints.meta.update(tool_lengths=lengths, **_spindle_meta(options))
     nominal, report = joints, None
     stage("compensate")
     if error_map is not None:
@@ -148,6 +146,19 @@ def post_process_full(cl_path: Path | str, machine, error_map, options: RunOptio
                      axis_ranges=ranges, parsed=parsed)
 
 
+def _read_options(options: RunOptions) -> dict:
+    """The reader's keyword options of a run."""
+    return dict(policy=options.policy, arc_convention=options.arc_convention,
+                normalize_axes=options.normalize_axes, msys=options.msys)
+
+
+def _spindle_meta(options: RunOptions) -> dict:
+    """What the emitter takes from the options into the joints' meta: the default
+    spindle speed and what a feed move with the spindle stopped is."""
+    return dict(spindle=options.spindle,
+                spindle_check="warn" if options.policy == "lenient" else "error")
+
+
 def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnostics,
               length: float, lengths: dict) -> tuple[str, dict] | None:
     """The program written window by window (``postproc/windowed.py``), or None (with a
@@ -162,8 +173,7 @@ def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnosti
            if np.any(np.asarray(toolpath.kinds) == MoveKind.CYCLE) else None)
     if why is None:
         pieces: list[bytes] = []
-        meta = dict(tool_lengths=lengths, spindle=options.spindle,
-                    spindle_check="warn" if options.policy == "lenient" else "error")
+        meta = dict(tool_lengths=lengths, **_spindle_meta(options))
         try:
             figures = windowed_program(machine, toolpath, diag=diag, tool_length=length,
                                        meta=meta, write=pieces.append, window=options.window,
@@ -198,9 +208,9 @@ def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
     stream.py``: two passes over the file), passing the program to ``write``. Raises
     ``windowed.WindowMismatch`` where the run must go whole (the caller drops what was
     written, and runs ``post_process_full``). ``error_map``: compensated with newton."""
+    from postproc import windowed
     from postproc.emit.tooltable import known_tool_lengths, program_tool_length, read_tool_table
     from postproc.stream import stream_program
-    from postproc.windowed import WINDOW_POSES
 
     started = time.perf_counter(), time.process_time()
     table = read_tool_table(options.tools) if options.tools is not None else None
@@ -209,16 +219,11 @@ def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
         lengths = known_tool_lengths(skeleton, table, options.tool_length)
         return lengths, program_tool_length(machine, skeleton, lengths, options.tool_length)
 
-    read_options = dict(policy=options.policy, arc_convention=options.arc_convention,
-                        normalize_axes=options.normalize_axes, msys=options.msys)
-    meta = dict(spindle=options.spindle,
-                spindle_check="warn" if options.policy == "lenient" else "error")
-    from postproc.windowed import MARGIN
-
     skeleton, figures = stream_program(
-        Path(cl_path), machine, read_options=read_options, diag=diag, tool=options.tool,
-        tool_lengths=tool_lengths, meta=meta, write=write,
-        window=options.window or WINDOW_POSES, margin=MARGIN, error_map=error_map)
+        Path(cl_path), machine, read_options=_read_options(options), diag=diag, tool=options.tool,
+        tool_lengths=tool_lengths, meta=_spindle_meta(options), write=write,
+        window=options.window or windowed.WINDOW_POSES, margin=windowed.MARGIN,
+        error_map=error_map)
     seconds = {"stream": time.perf_counter() - started[0]}
     cpu = {"stream": time.process_time() - started[1]}
     return _windowed_result(machine, None, skeleton, figures, seconds, cpu)

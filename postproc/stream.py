@@ -106,11 +106,10 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
 def _with_before(piece: Toolpath, before, offset: int) -> Toolpath:
     """``piece`` with the pose before it in front (a feed move starts from it), its own
     arcs re-indexed, no events (the tool radius is added once, for the whole path)."""
-    arcs = tuple(replace(a, start_index=a.start_index - offset + 1,
-                         end_index=a.end_index - offset + 1) for a in piece.arcs)
+    shift = offset - (before is not None)  # the piece's first pose comes after ``before``
+    arcs = tuple(replace(a, start_index=a.start_index - shift, end_index=a.end_index - shift)
+                 for a in piece.arcs)
     if before is None:
-        arcs = tuple(replace(a, start_index=a.start_index - 1, end_index=a.end_index - 1)
-                     for a in arcs)
         return replace(piece, events=(), arcs=arcs)
     pos, axis, kind, line, feed = before
     return replace(piece, events=(), arcs=arcs,

@@ -184,8 +184,7 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
         raise ValueError("windows need window >= 1 and margin >= 3")
     singular = singular_poses(machine, toolpath)
     note_path(machine, diag, singular, toolpath.source, lambda i: int(toolpath.lines[i]))
-    cuts = (seams_of(plain_poses(toolpath, machine, singular), singular, window, margin)
-            if len(toolpath) > window + 2 * margin + 2 else [])
+    cuts = seams_of(plain_poses(toolpath, machine, singular), singular, window, margin)
     return run_windows(machine, len(toolpath), cuts, safe_envelope(toolpath),
                        lambda s, e: window_toolpath(toolpath, s, e), diag=diag,
                        tool_length=tool_length, meta=meta, write=write, margin=margin,
