@@ -82,6 +82,11 @@ class Diagnostics:
         if not self.quiet:
             print(text, file=self.stream or sys.stderr)
 
+    def child(self) -> Diagnostics:
+        """A quiet Diagnostics for a part of this run (a window of a long program): its
+        ``warn_once`` keys are this one's, so a warning told once is not told again."""
+        return Diagnostics(quiet=True, _once=self._once)
+
     def warn_once(self, key: str, message: str, where: Location | None = None) -> None:
         count = self._once.get(key, 0)
         self._once[key] = count + 1

@@ -227,8 +227,10 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
 def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                  diag: Diagnostics, tool_length: float, meta: dict,
                  write: Callable[[bytes], None], margin: int, error_map) -> dict:
+    from postproc.emit.notes import EmitCounts, tell
     from postproc.emit.program import program_pieces
     from postproc.kinematics import linearize, solve_joints
+    from postproc.kinematics.linearize import note_added, warn_unlinearised
     from postproc.summary import cycle_minutes
 
     rapid_feed = float(machine.controller.rapid_feed)
@@ -240,17 +242,25 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
     figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1,
                "cycle": (0.0, 0.0, 0.0), "report": None}
     reports: list = []  # (report, meta, lo, hi) of every window, compensated
+    counts = EmitCounts()  # the emitter's notes, over the windows' own poses
+    stuck: list = []  # (tip, ang, CL lines) of the moves not linearised, own poses
+    source = ""
     for k in range(len(bounds) - 1):
         a, b = bounds[k], bounds[k + 1]
         s = max(0, a - margin)
         e = min(n, b + margin + 1) if b < n else n
         part = get(s, e)
+        source = part.source
         if k == 0:
             first_part = _first_line(part)
-        wdiag = Diagnostics(quiet=True)
+        wdiag = diag.child()
         joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
         part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
         refined = joints.meta.pop("refined_index")
+        own = (int(refined[a - s]), int(refined[b - s]) if b < n else len(part))
+        bad, tip, ang, lines = joints.meta.pop("unlinearised")
+        mine = (bad >= own[0]) & (bad < own[1])
+        stuck.append((tip[mine], ang[mine], lines[mine]))
         if b < n:  # the next window unwraps from the pose before its overlap
             prev = _unwrapped(machine, joints)[refined[b - margin - 1 - s]].copy()
         for key in ("solved_rows", "unwrapped"):
@@ -259,9 +269,8 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         if error_map is not None:
             joints = _compensated(machine, error_map, part, joints, wdiag, reports, refined,
                                   a - s, b - s if b < n else None)
-        spec = Window(envelope, first=k == 0, last=b == n,
-                      rows=(int(refined[a - s]), int(refined[b - s]) if b < n else len(part)),
-                      ordinal=ordinal, context=context)
+        spec = Window(envelope, first=k == 0, last=b == n, rows=own, ordinal=ordinal,
+                      context=context)
         data = b"".join(program_pieces(machine, part, joints, diag=wdiag, window=spec))
         if k > 0:  # the overlap's rows, as the window before wrote them
             if data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[0])] \
@@ -269,6 +278,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                 raise WindowMismatch(f"the window from CL line {int(part.lines[spec.rows[0]])}"
                                      " does not continue the one before it")
         kept, ordinal = spec.kept(data)
+        counts = counts + spec.counts
         if b < n:
             tail_from = b - margin + 2
             tail = data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[1])]
@@ -284,9 +294,9 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                             np.asarray(part.feeds[first:hi], float), rapid_feed)
         figures["cycle"] = tuple(x + y for x, y in zip(figures["cycle"], got, strict=True))
         figures["poses"] += hi - lo
-    added = figures["poses"] - n
-    if added:
-        diag.note(f"linearisation added {added} points")
+    tip, ang, lines = (np.concatenate(c) for c in zip(*stuck, strict=True))
+    warn_unlinearised(machine, diag, source, tip.size, tip, ang, lines)
+    note_added(machine, diag, figures["poses"] - n)
     if error_map is not None:
         from postproc.compensate.compensate import merged_report
         from postproc.compensate.hold import merged_blend
@@ -299,6 +309,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         blend = merged_blend([r[2] for r in reports])
         if blend.candidates:
             diag.note(blend.summary())
+    tell(counts, diag)
     return figures
 
 

@@ -32,16 +32,17 @@ def every_corpus_file() -> list[Path]:
 
 def whole_program(path: Path, machine_name: str):
     """(machine, the program ``postproc run`` posts for ``path`` whole, or None when the
-    file does not post on the machine)."""
+    file does not post on the machine, and the run's messages: warnings and notes)."""
     from postproc.diagnostics import Diagnostics, UserError
     from postproc.pipeline import RunOptions, load_setup, post_process_full
 
     machine, _ = load_setup(machine_name, RunOptions())
+    diag = Diagnostics(quiet=True)
     try:
         return machine, post_process_full(path, machine, None, RunOptions(),
-                                          Diagnostics(quiet=True)).program
+                                          diag).program, diag.messages
     except UserError:
-        return machine, None
+        return machine, None, diag.messages
 
 
 def need_corpus() -> None:

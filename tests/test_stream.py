@@ -24,7 +24,7 @@ def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
     import postproc.stream as stream
     import postproc.windowed as windowed
 
-    machine, whole = whole_program(path, machine_name)
+    machine, whole, told = whole_program(path, machine_name)
     if whole is None:
         return None, None, 0
     out: list[bytes] = []
@@ -36,14 +36,15 @@ def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
     stream.stream_program = small_pieces
     kept_margin, windowed.MARGIN = windowed.MARGIN, margin
     try:
-        result = post_stream(path, machine, RunOptions(window=window),
-                             Diagnostics(quiet=True), out.append)
+        diag = Diagnostics(quiet=True)
+        result = post_stream(path, machine, RunOptions(window=window), diag, out.append)
     except WindowMismatch:
         return whole, None, 0
     finally:
         stream.stream_program = real
         windowed.MARGIN = kept_margin
     assert result.program is None
+    assert diag.messages == told, path.name  # the same warnings and notes
     return whole, b"".join(out).decode("utf-8"), result.figures["windows"]
 
 

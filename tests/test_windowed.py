@@ -20,8 +20,9 @@ MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
 
 def _windowed(path: Path, machine_name: str, window: int, margin: int):
     """(whole program, windowed program or None where refused, number of windows);
-    None for the whole when the file does not post on the machine."""
-    machine, whole = whole_program(path, machine_name)
+    None for the whole when the file does not post on the machine. The windowed run's
+    warnings and notes are asserted to be the whole run's."""
+    machine, whole, told = whole_program(path, machine_name)
     if whole is None:
         return None, None, 0
     diag = Diagnostics(quiet=True)
@@ -36,6 +37,7 @@ def _windowed(path: Path, machine_name: str, window: int, margin: int):
                                    margin=margin)
     except WindowMismatch:
         return whole, None, 0
+    assert diag.messages == told, path.name
     return whole, b"".join(pieces).decode("utf-8"), figures["windows"]
 
 
@@ -160,3 +162,29 @@ def test_a_window_first_row_does_not_count_against_the_line_length():
     got = post_process_full(path, tight, None, RunOptions(window=4), diag)
     assert got.figures is not None and got.figures["windows"] > 10
     assert got.program == whole.program
+
+
+def test_counted_warnings_and_notes_are_the_whole_run_s(tmp_path):
+    """A warning or note that counts (feed moves slowed, points added, arcs written as
+    circles) is told once over the whole path in windows: not once per window, and the
+    overlaps not counted twice."""
+    import numpy as np
+
+    lines = ["SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
+    for rep in range(3):  # three passes that tilt the tool across the C axis
+        for t in np.linspace(-1.0, 1.0, 41):
+            axis = np.array([np.sin(np.radians(20 * t)), np.sin(np.radians(1.0)), 1.0])
+            axis /= np.linalg.norm(axis)
+            lines.append(f"GOTO/{10 * t + 50 * rep:.4f},{5 * rep:.4f},0.0000,"
+                         + ",".join(f"{c:.7f}" for c in axis))
+        lines.append(f"GOTO/{50 * rep + 20:.4f},0.0000,5.0000,0.0000000,0.3000000,0.9539392")
+    lines += ["GOTO/160,0,5,0,0,1", "CIRCLE/170,0,5,0,0,1,10", "GOTO/180,0,5,0,0,1"]
+    lines += [f"GOTO/{180 + 2 * x},0,5,0,0,1" for x in range(1, 9)]
+    cl = tmp_path / "passes.cls"
+    cl.write_text("\n".join(lines) + "\n")
+    whole, got, windows = _windowed(cl, "xyzac-trt", 7, 4)  # asserts the messages
+    assert whole is not None and got == whole and windows > 5
+    _, _, told = whole_program(cl, "xyzac-trt")
+    assert any("feed moves slowed" in m for m in told)
+    assert any("linearisation added" in m for m in told)
+    assert any("CL arcs written as 1 circular blocks" in m for m in told)

@@ -159,7 +159,7 @@ class EventWriter:
         reconf = np.array([i for i in reconf if i > 0 and int(i) not in changes], np.int64)
         self.reorient = union_ints(reorienting_rapids(setup, machine, toolpath, joints),
                                    reconf).astype(np.int64)
-        self.reorientations = 0
+        self.reoriented: list[int] = []  # the CL rapids written as retract, turn, approach
         # the moves transitions start from or go to, solved in one call
         marks = [self.reorient, np.array([e.index for e in toolpath.events], np.int64),
                  np.flatnonzero(kinds == MoveKind.CYCLE)]
@@ -321,7 +321,7 @@ class EventWriter:
         approach to ``index`` follows the events there (a reconfiguration re-engages from
         where it ends, the motion table's inserted row)."""
         if not self.joints.reconfigure[index]:
-            self.reorientations += 1
+            self.reoriented.append(index)
         lines = self.planner.retract(index - 1, self.tcp_lines(False), self.state.length,
                                      self.state.tool, self.up_before(index))
         self.state.length = False

@@ -152,9 +152,11 @@ def _reconfigure_rows(toolpath: Toolpath, at: int, planner) -> tuple[np.ndarray,
 
 def build_motion_table(setup: OutputSetup, machine, toolpath: Toolpath, joints: JointPath,
                        diag: Diagnostics, values: np.ndarray | None = None,
-                       tips: np.ndarray | None = None, planner=None) -> tuple[MotionTable, int]:
+                       tips: np.ndarray | None = None, planner=None
+                       ) -> tuple[MotionTable, np.ndarray]:
     """The motion rows of the program (CYCLE moves left out: the cycle writer does them)
-    and the number of retract-rotate-re-engage sequences inserted. ``values``/``tips``:
+    and the CL moves (int64 indices) where a retract-rotate-re-engage sequence is
+    inserted. ``values``/``tips``:
     ``output_values`` when the caller has them; ``planner``: the program's
     ``TransitionPlanner`` (needed where the path reconfigures)."""
     n = len(toolpath)
@@ -172,7 +174,7 @@ def build_motion_table(setup: OutputSetup, machine, toolpath: Toolpath, joints: 
         force = np.zeros(n, bool)
         if n:
             force[0] = True
-        return MotionTable(values, rapid, feeds, tips, src, lines, force), 0
+        return MotionTable(values, rapid, feeds, tips, src, lines, force), reconf
     pieces = []
     start = 0
     for at in reconf:
@@ -213,7 +215,7 @@ def build_motion_table(setup: OutputSetup, machine, toolpath: Toolpath, joints: 
     })
     if len(table):
         table.force[0] = True
-    return table, int(reconf.size)
+    return table, reconf
 
 
 def _report_reconfiguration(setup: OutputSetup, toolpath: Toolpath, joints: JointPath,

@@ -16,6 +16,14 @@ from postproc.diagnostics import Diagnostics, Location, UserError
 from postproc.emit.arcs import arc_pieces
 from postproc.emit.events import EventWriter
 from postproc.emit.motion import MotionTable, apply_arcs, build_motion_table, output_values
+from postproc.emit.notes import (
+    EmitCounts,
+    arcs_note,
+    closing_notes,
+    own_count,
+    planes_note,
+    slowed_warning,
+)
 from postproc.emit.numfmt import BlockMatrix, fixed_point, format_fixed
 from postproc.emit.setup import OutputSetup, resolve_setup
 from postproc.emit.transitions import unmark
@@ -42,7 +50,7 @@ class Words:
     feed_fixed: np.ndarray
     feed_inverse: np.ndarray
     feed_word: np.ndarray
-    slowed: int
+    slowed: np.ndarray  # (S,) int64 the CL moves of the feed moves slowed
     rows: np.ndarray  # (M,) index of each kept row in the table given to format_words
     code: np.ndarray | None = None  # (M,) int8 motion of the row: 0 G1, 1 G0, 2 G2, 3 G3
     plane_word: np.ndarray | None = None  # (M,) bool: state the row's plane (G17/G18/G19)
@@ -84,8 +92,9 @@ def _row_norm(delta: np.ndarray, columns: np.ndarray) -> np.ndarray:
 
 
 def format_words(setup: OutputSetup, table: MotionTable, diag: Diagnostics,
-                 source: str = "") -> Words:
-    """Modal suppression and feeds over the whole table (vectorized)."""
+                 source: str = "", tell: bool = True) -> Words:
+    """Modal suppression and feeds over the whole table (vectorized). ``tell``: warn
+    of the feed moves slowed (a window counts them in ``Words.slowed``)."""
     fixed = _axis_fixed(setup, table.values)
     m = len(table)
     changed = np.ones(fixed.shape, dtype=bool)
@@ -142,11 +151,11 @@ def format_words(setup: OutputSetup, table: MotionTable, diag: Diagnostics,
         raise UserError("feed move before any feed rate (FEDRAT)",
                         Location(source, int(table.line[first])))
 
-    slowed = 0
+    slow = np.zeros(m, bool)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if setup.tcp:
             f_value = np.minimum(feed, setup.max_feed)
-            slowed = int(np.count_nonzero(feedrow & (feed > setup.max_feed)))
+            slow = feedrow & (feed > setup.max_feed)
         else:
             path = np.where(tip_len > 1e-9, tip_len, cmd_len)
             t_tip = path / feed
@@ -167,7 +176,6 @@ def format_words(setup: OutputSetup, table: MotionTable, diag: Diagnostics,
                 t_move = np.where(inverse, np.maximum(t_move, 1.0 / setup.max_inverse_feed),
                                   t_move)
             slow = feedrow & (t_move > t_tip * (1 + 1e-9)) & (np.arange(m) > 0)
-            slowed = int(np.count_nonzero(slow))
             g94 = np.where(cmd_len > 0, cmd_len / t_move, np.minimum(feed, setup.max_feed))
             f_value = np.where(inverse, 1.0 / t_move, g94)
     f_value = np.where(feedrow, f_value, 0.0)
@@ -257,8 +265,10 @@ def format_words(setup: OutputSetup, table: MotionTable, diag: Diagnostics,
         step = (delta + 180.0) % 360.0 - 180.0
         direction = np.where(step > 0, 1, np.where(step < 0, 2, 0)).astype(np.int8)
         direction[:1] = 0  # (a program of cycles only has no motion rows)
-    if slowed:
-        diag.warn(f"{slowed} feed moves slowed to the profile's maximum axis speeds or feed")
+    slowed = table.src[slow]
+    if tell:
+        for line in slowed_warning(EmitCounts(slowed=int(slowed.size))):
+            diag.warn(line)
     return Words(table, fixed, axis, direction, motion, mode, feed_fixed,
                  inverse, feed_word, slowed, kept_rows, code, plane_word, offset, polar, rise,
                  ipa)
@@ -408,9 +418,10 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
     writer = EventWriter(setup, machine, toolpath, joints, values, diag,
                          context=None if window is None else window.context,
                          envelope=None if window is None else window.envelope)
-    table, reconfigurations = build_motion_table(setup, machine, toolpath, joints, diag,
-                                                 values=values, tips=tips,
-                                                 planner=writer.planner)
+    table, reconfigured = build_motion_table(setup, machine, toolpath, joints, diag,
+                                             values=values, tips=tips, planner=writer.planner)
+    own = None if window is None else window.rows  # the poses whose notes are counted
+    counts = EmitCounts(reconfigurations=own_count(reconfigured, own))
     start_lines = writer.start() if first else []
     blocks = writer.blocks()
     end_lines = writer.finish() if last else []
@@ -433,8 +444,7 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
         planes = apply_work_planes(setup, machine, table, joints.tool_length, breaks[:-1],
                                    np.asarray(toolpath.axes, dtype=float), writer.planner,
                                    _tool_at(toolpath), retracted[:-1])
-        if planes:
-            diag.note(f"{len(planes) // 2} indexed runs written in tilted work planes")
+        counts.planes = own_count([table.src[p.position] for p in planes if p.opens], own)
     elif setup.work_plane:
         diag.warn_once("work-plane", f"work planes are not implemented for "
                        f"{setup.dialect.name}{' in TCP output' if setup.tcp else ''}: "
@@ -447,8 +457,12 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
     # after an arc would open that many rows late, in the middle of the next operation)
     planes = [replace(p, position=int(np.searchsorted(kept, p.position)),
                       stop=int(np.searchsorted(kept, p.stop))) for p in planes]
-    _report_arcs(setup, table, toolpath, joints, diag)
-    words = format_words(setup, table, diag, toolpath.source)
+    _count_arcs(setup, table, toolpath, joints, counts, own)
+    if window is None:
+        for line in planes_note(counts) + arcs_note(counts):
+            diag.note(line)
+    words = format_words(setup, table, diag, toolpath.source, tell=window is None)
+    counts.slowed = own_count(words.slowed, own)
     table = words.table
     positions = np.searchsorted(table.src, [b.index for b in blocks], side="left")
     # (position, order, lines): a plane reset before the events at a row, a plane after
@@ -539,15 +553,13 @@ def program_pieces(machine, toolpath: Toolpath, joints: JointPath, *,
         ordinal = max(ordinal, int(row_ordinals[m - 1]) + 1)
     tail, _ = text(footer, ordinal)
     pieces.append(tail)
-    if reconfigurations:
-        diag.note(f"{reconfigurations} retract-rotate-re-engage sequences at rotary limits")
-    if writer.reorientations:
-        diag.note(f"{writer.reorientations} CL rapids that turn the rotary axes written as "
-                  "retract, turn, approach (a joint move would swing the tool off the CAM's "
-                  "straight rapid)")
-    if writer.expanded_holes:
-        diag.note(f"{writer.expanded_holes} of {writer.cycle_holes} drilled holes expanded "
-                  "to G0/G1 moves")
+    counts.reorientations = own_count(writer.reoriented, own)
+    counts.expanded_holes, counts.cycle_holes = writer.expanded_holes, writer.cycle_holes
+    if window is None:
+        for line in closing_notes(counts):
+            diag.note(line)
+    else:
+        window.counts = counts
     return pieces
 
 
@@ -596,22 +608,21 @@ def _tool_at(toolpath: Toolpath):
     return tool
 
 
-def _report_arcs(setup: OutputSetup, table: MotionTable, toolpath: Toolpath,
-                 joints: JointPath, diag: Diagnostics) -> None:
+def _count_arcs(setup: OutputSetup, table: MotionTable, toolpath: Toolpath,
+                joints: JointPath, counts: EmitCounts, own: tuple[int, int] | None) -> None:
+    """The CL arcs of ``counts`` (those ending on the poses ``own``, None: all): written
+    as circular blocks, and the blocks."""
     if not toolpath.arcs or not setup.arcs:
         return
+    ends = arc_table(toolpath.arcs).end_index
     if "compensation" in joints.meta:
-        diag.note(f"{len(toolpath.arcs)} CL arcs written as points: compensated joints "
-                  "are not circles of the axes")
+        counts.arcs_as_points = own_count(ends, own)
         return
-    blocks = int(np.count_nonzero(table.arc))
-    ends = np.zeros(len(toolpath) + 1, dtype=bool)
-    ends[table.src[table.arc > 0]] = True
-    written = int(np.count_nonzero(ends[arc_table(toolpath.arcs).end_index]))
-    left = len(toolpath.arcs) - written
-    diag.note(f"{written} of {len(toolpath.arcs)} CL arcs written as {blocks} circular "
-              "blocks" + (f"; {left} as points (rotary axes moving, plane not principal or "
-                          "not allowed, or in a tilted work plane)" if left else ""))
+    circular = np.zeros(len(toolpath) + 1, dtype=bool)
+    circular[table.src[table.arc > 0]] = True
+    counts.arcs = own_count(ends, own)
+    counts.arcs_written = own_count(ends[circular[ends]], own)
+    counts.arc_blocks = own_count(table.src[table.arc != 0], own)
 
 
 def _arc_text(setup: OutputSetup, words: Words) -> list[tuple[int, int, int, list[str]]]:

@@ -32,6 +32,7 @@ class Window:
     starts: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (M,) byte
     ordinals: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (M,)
     next_context: object = None
+    counts: object = None  # notes.EmitCounts of the window's own poses
 
     def row_of(self, src: np.ndarray, pose: int) -> int:
         """The motion row of ``pose``; WindowMismatch when the pose has none."""

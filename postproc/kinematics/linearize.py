@@ -417,23 +417,43 @@ def linearize(machine, toolpath: Toolpath, joints: JointPath, *, diag: Diagnosti
         )
         parent = np.where(split, ratio, np.inf)[owner]
         stuck = stuck[owner] & (np.arange(owner.size) == new_index[owner])
-    if stuck.any():
-        bad = np.flatnonzero(stuck)
+    bad = np.flatnonzero(stuck)
+    tip = ang = np.zeros(0)
+    if bad.size:
         steps = joint_steps(machine, joints.joints)
         tip, ang = deviation_at(machine, toolpath, joints, steps, bad, SAMPLES)
-        worst = int(np.argmax(np.maximum(tip / tol_mm, ang / tol_rad)))
-        diag.warn(
-            f"{bad.size} move(s) cannot be linearised (the joints jump within the move, "
-            f"e.g. through the singular direction); worst: {tip[worst]:.4f} mm / "
-            f"{np.degrees(ang[worst]):.4f} deg off the CL segment",
-            Location(toolpath.source, int(toolpath.lines[bad[worst]])),
-        )
-    if index_map:
+    if index_map:  # a window: the caller tells of the moves over its own poses
         joints.meta["refined_index"] = refined
-    added = len(toolpath) - original
-    if added:
-        diag.note(
-            f"linearisation added {added} points (tolerance {tol_mm} mm, "
-            f"{np.degrees(tol_rad):.4g} deg)"
-        )
+        joints.meta["unlinearised"] = (bad, tip, ang, np.asarray(toolpath.lines)[bad])
+    else:
+        warn_unlinearised(machine, diag, toolpath.source, bad.size, tip, ang,
+                          np.asarray(toolpath.lines)[bad])
+    note_added(machine, diag, len(toolpath) - original)
     return toolpath, joints
+
+
+def warn_unlinearised(machine, diag: Diagnostics, source: str, count: int, tip: np.ndarray,
+                      ang: np.ndarray, lines: np.ndarray) -> None:
+    """The warning of ``count`` moves linearisation could not refine; ``tip`` (mm) and
+    ``ang`` (rad) (S,): how far each is off its CL segment, ``lines`` (S,) their CL lines
+    (the worst is reported)."""
+    if not count:
+        return
+    tol_mm = float(machine.motion.linearize_tol_mm)
+    tol_rad = np.radians(float(machine.motion.linearize_tol_deg))
+    worst = int(np.argmax(np.maximum(tip / tol_mm, ang / tol_rad)))
+    diag.warn(
+        f"{count} move(s) cannot be linearised (the joints jump within the move, "
+        f"e.g. through the singular direction); worst: {tip[worst]:.4f} mm / "
+        f"{np.degrees(ang[worst]):.4f} deg off the CL segment",
+        Location(source, int(lines[worst])),
+    )
+
+
+def note_added(machine, diag: Diagnostics, added: int) -> None:
+    """The note of ``added`` points linearisation inserted (none when 0)."""
+    if added:
+        tol_mm = float(machine.motion.linearize_tol_mm)
+        tol_rad = np.radians(float(machine.motion.linearize_tol_deg))
+        diag.note(f"linearisation added {added} points (tolerance {tol_mm} mm, "
+                  f"{np.degrees(tol_rad):.4g} deg)")
