@@ -43,8 +43,9 @@ print(dt, len(tp), peak_kb)
 """
 
 
-def write_cl_file(path: Path, lines: int, seed: int) -> int:
-    """Write a 5-axis CL file of ``lines`` lines; returns the number of GOTOs."""
+def write_cl_file(path: Path, lines: int, seed: int, three_axis: bool = False) -> int:
+    """Write a 5-axis CL file of ``lines`` lines (``three_axis``: the same path as
+    ``GOTO/x,y,z``, the tool upright); returns the number of GOTOs."""
     rng = np.random.default_rng(seed)
     n = lines
     t = np.linspace(0.0, 400.0 * math.pi, n)
@@ -74,6 +75,8 @@ def write_cl_file(path: Path, lines: int, seed: int) -> int:
                 chunk.append(f"FEDRAT/MMPM,{1000 + 1000 * w:.4f}\n")
             elif w < 0.006:
                 chunk.append(f"$$ pass {r}\n")
+            elif three_axis:
+                chunk.append(f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f}\n")
             else:
                 chunk.append(f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f},"
                              f"{i[r]:.7f},{j[r]:.7f},{k[r]:.7f}\n")

@@ -82,12 +82,14 @@ def main() -> None:
     ap.add_argument("--stream", action="store_true",
                     help="with --window-poses: stream (postproc/stream.py: the file read "
                     "twice in pieces, the program written as it is made)")
+    ap.add_argument("--three-axis", action="store_true",
+                    help="the same path as GOTO/x,y,z lines (a 3-axis job on the machine)")
     ap.add_argument("--keep", type=Path, default=None, help="copy the program here")
     ap.add_argument("--runs", type=int, default=3, help="report the best of this many")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         cl = Path(tmp) / "bench.cls"
-        gotos = write_cl_file(cl, args.lines, args.seed)
+        gotos = write_cl_file(cl, args.lines, args.seed, three_axis=args.three_axis)
         out = Path(tmp) / "bench.nc"
         emap = ""
         if args.errors:
@@ -127,7 +129,8 @@ def main() -> None:
           f"{wall - sum(best['seconds'].values()):.2f}")
     print("  CPU seconds of the stages (both threads): "
           + ", ".join(f"{k} {v:.2f}" for k, v in best["cpu"].items()))
-    print(f"  numpy.loadtxt of the same {rows:,} x 6 numbers: {min(loadtxt):.2f} s -> "
+    print(f"  numpy.loadtxt of the same {rows:,} x {3 if args.three_axis else 6} numbers: "
+          f"{min(loadtxt):.2f} s -> "
           f"ratio {wall / min(loadtxt):.1f}x (target <= 4x)")
     print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine)")
 

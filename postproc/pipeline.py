@@ -162,15 +162,12 @@ def _spindle_meta(options: RunOptions) -> dict:
 def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnostics,
               length: float, lengths: dict) -> tuple[str, dict] | None:
     """The program written window by window (``postproc/windowed.py``), or None (with a
-    note) where the run goes whole: a map to compensate against, drilling cycles (not
-    windowed yet), or windows that cannot give the whole run's bytes."""
-    from postproc.parse.records import MoveKind
+    note) where the run goes whole: a map to compensate against with a population
+    optimizer, or windows that cannot give the whole run's bytes."""
     from postproc.windowed import WindowMismatch, windowed_program
 
     why = (f"compensation with {options.optimizer} is not windowed (newton is)"
-           if error_map is not None and options.optimizer != "newton" else
-           "drilling cycles are not windowed yet"
-           if np.any(np.asarray(toolpath.kinds) == MoveKind.CYCLE) else None)
+           if error_map is not None and options.optimizer != "newton" else None)
     if why is None:
         pieces: list[bytes] = []
         meta = dict(tool_lengths=lengths, **_spindle_meta(options))

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from postproc.diagnostics import Diagnostics
-from postproc.parse.records import MoveKind, Toolpath
+from postproc.parse.records import CycleStart, Toolpath
 
 __all__ = ["PathFacts", "first_pass", "stream_program"]
 
@@ -38,7 +38,6 @@ class PathFacts:
     plain: np.ndarray  # (n,) bool, windowed.plain_poses
     singular: np.ndarray | None  # (n,) bool, windowed.singular_poses
     box: tuple[np.ndarray, np.ndarray] | None  # safe_envelope's box before the tool radius
-    cycles: bool  # a pose of a drilling cycle (not windowed yet)
     singular_line: int  # the CL line of the first singular pose (0: none)
 
 
@@ -51,12 +50,12 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
     and set to None-like ``[None]`` beyond: the second pass reads the file again)."""
     from postproc.emit.verify import safe_envelope
     from postproc.kinematics.inverse import rotary_geometry, rotary_solutions
-    from postproc.windowed import plain_moves, without_events_and_arcs
+    from postproc.windowed import plain_moves, unbridged, without_events_and_arcs
 
     geo = rotary_geometry(machine)
     events, arcs, plain, singular = [], [], [], []
     box = None
-    cycles = False
+    cycle = None  # the last drilling cycle started (its holes' depths and clearances)
     singular_line = 0
     first = last = before = None
     n = 0
@@ -77,7 +76,6 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
         if not m:
             continue
         axes = np.asarray(piece.axes, float)
-        cycles = cycles or bool(np.any(np.asarray(piece.kinds) == MoveKind.CYCLE))
         plain.append(plain_moves(machine, np.asarray(piece.kinds), piece.positions, axes,
                                  None if before is None else (before[0], before[1])))
         if geo.r == 2:
@@ -86,7 +84,9 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
                  for i in range(0, m, 65_536)]))
             if not singular_line and singular[-1].any():
                 singular_line = int(piece.lines[int(np.argmax(singular[-1]))])
-        got = safe_envelope(_with_before(piece, before, n))
+        got = safe_envelope(_with_before(piece, before, n, cycle))
+        starts = [e for e in piece.events if isinstance(e, CycleStart)]
+        cycle = max(starts, key=lambda e: e.index) if starts else cycle
         if got is not None:
             box = (got.lo, got.hi) if box is None else (np.minimum(box[0], got.lo),
                                                        np.maximum(box[1], got.hi))
@@ -96,23 +96,29 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
     flags = np.concatenate(plain) if plain else np.zeros(0, bool)
     sing = np.concatenate(singular) if singular else None
     if sing is not None:
-        flags &= ~sing
+        flags &= unbridged(sing)
     without_events_and_arcs(flags, events, arcs)
     skeleton = replace(first, events=tuple(events), arcs=tuple(arcs), start=last.start,
                        part_name=last.part_name, units=last.units, cam_system=last.cam_system)
-    return PathFacts(skeleton, n, flags, sing, box, cycles, singular_line)
+    return PathFacts(skeleton, n, flags, sing, box, singular_line)
 
 
-def _with_before(piece: Toolpath, before, offset: int) -> Toolpath:
+def _with_before(piece: Toolpath, before, offset: int, cycle=None) -> Toolpath:
     """``piece`` with the pose before it in front (a feed move starts from it), its own
-    arcs re-indexed, no events (the tool radius is added once, for the whole path)."""
+    arcs re-indexed, of its events only the drilling cycles' starts, with ``cycle`` (the
+    start of the cycle running into the piece, or None) at its first pose: its holes'
+    depths and clearances reach out of the points (the tool radius is added once, for
+    the whole path)."""
     shift = offset - (before is not None)  # the piece's first pose comes after ``before``
     arcs = tuple(replace(a, start_index=a.start_index - shift, end_index=a.end_index - shift)
                  for a in piece.arcs)
+    starts = [replace(e, index=e.index - shift) for e in piece.events
+              if isinstance(e, CycleStart)]
+    events = tuple(([replace(cycle, index=0)] if cycle is not None else []) + starts)
     if before is None:
-        return replace(piece, events=(), arcs=arcs)
+        return replace(piece, events=events, arcs=arcs)
     pos, axis, kind, line, feed = before
-    return replace(piece, events=(), arcs=arcs,
+    return replace(piece, events=events, arcs=arcs,
                    positions=np.vstack([pos[None, :], piece.positions]),
                    axes=np.vstack([axis[None, :], piece.axes]),
                    kinds=np.concatenate([[kind], piece.kinds]).astype(np.uint8),
@@ -175,14 +181,12 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     from postproc.emit.verify import Envelope, _tool_radius
     from postproc.parse.pieces import toolpath_pieces
     from postproc.pipeline import with_default_tool
-    from postproc.windowed import WindowMismatch, note_path, run_windows, seams_of
+    from postproc.windowed import note_path, run_windows, seams_of
 
     extra = {} if piece_bytes is None else {"piece_bytes": piece_bytes}
     kept: list = []
     facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra), machine,
                        kept)
-    if facts.cycles:
-        raise WindowMismatch("drilling cycles are not windowed yet")
     skeleton = with_default_tool(facts.skeleton, tool)
     check_toolpath(skeleton, machine)
     lengths, length = tool_lengths(skeleton)

@@ -116,8 +116,9 @@ def run_summary(result, machine, *, output: str, warnings: int) -> RunSummary:
 
     toolpath, joints = result.toolpath, result.joints
     q = np.asarray(joints.joints, dtype=float)
-    bottoms = _cycle_bottom_joints(machine, toolpath, joints)
-    if bottoms is not None:
+    figures = getattr(result, "figures", None)  # a windowed run's, summed by window
+    bottoms = None if figures is not None else cycle_bottom_joints(machine, toolpath, joints)
+    if bottoms is not None:  # (a windowed run's joint ranges have them)
         q = np.concatenate([q, bottoms])
     travel = []
     # joint output: the axis words of the program itself (approaches, retracts and the
@@ -137,7 +138,6 @@ def run_summary(result, machine, *, output: str, warnings: int) -> RunSummary:
                                  None if lim is None else float(lim[0]),
                                  None if lim is None else float(lim[1])))
     tools = tuple(e.tool for e in toolpath.events if isinstance(e, ToolChange))
-    figures = getattr(result, "figures", None)  # a windowed run's, summed by window
     if figures is not None:
         (cut, rapid, length), blocks, poses = figures["cycle"], figures["lines"], \
             figures["poses"]
@@ -151,7 +151,7 @@ def run_summary(result, machine, *, output: str, warnings: int) -> RunSummary:
                       {k: round(v, 4) for k, v in result.seconds.items()})
 
 
-def _cycle_bottom_joints(machine, toolpath, joints) -> np.ndarray | None:
+def cycle_bottom_joints(machine, toolpath, joints) -> np.ndarray | None:
     """Joints (M, k) at the bottom of every drilled hole (the hole position moved down the
     tool axis by the cycle's DEPTH / FEDTO), where the controller's cycle takes the linear
     axes though no CL point is there (rotary axes as at the hole); None without cycles."""

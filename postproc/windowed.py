@@ -2,8 +2,8 @@
 
 The whole-path run (``pipeline.post_process_full``) holds every refined pose, its joints
 and the program text at once: about 1.1 kB per CL point. Here the parsed toolpath is cut
-at *seams* (a pose between plain feed moves, with no event, arc, cycle or tilted plane
-within ``margin`` poses) into windows of about ``window`` poses; each window is solved
+at *seams* (a pose between plain feed moves, with no event, arc, drilling cycle or tilted
+plane within ``margin`` poses) into windows of about ``window`` poses; each window is solved
 from the unwrapped angles of the pose before it (``solve_joints(prev=...)``), linearised,
 and emitted with the writer's state, the block ordinal and the whole path's safe
 envelope carried in, and only its own rows' text is kept and written.
@@ -42,9 +42,21 @@ def plain_poses(toolpath, machine, singular: np.ndarray | None = None) -> np.nda
     where nothing of the emitter or the branch choice looks across poses."""
     plain = plain_moves(machine, np.asarray(toolpath.kinds), np.asarray(toolpath.positions),
                         np.asarray(toolpath.axes))
-    if singular is not None:  # a held angle is bridged across its whole singular stretch
-        plain &= ~singular
+    if singular is not None:
+        plain &= unbridged(singular)
     return without_events_and_arcs(plain, toolpath.events, toolpath.arcs)
+
+
+def unbridged(singular: np.ndarray) -> np.ndarray:
+    """(N,) bool: the poses a seam may be at as far as the singular cone goes (``singular``
+    (N,) bool): those outside it, and those of a singular stretch that runs to the path's
+    end (a 3-axis path on a 5-axis machine), which keep the angle of the pose before
+    them. A singular stretch with a pose after it is bridged (its held angle looks at
+    that pose): no seam inside it."""
+    defined = np.flatnonzero(~singular)
+    out = ~singular
+    out[defined[-1] + 1 if defined.size else 0:] = True
+    return out
 
 
 def plain_moves(machine, kinds: np.ndarray, positions: np.ndarray, axes: np.ndarray,
@@ -167,7 +179,7 @@ def _unwrapped(machine, joints) -> np.ndarray:
 
 def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float,
                      meta: dict, write: Callable[[bytes], None],
-                     window: int = WINDOW_POSES, margin: int = MARGIN,
+                     window: int = WINDOW_POSES, margin: int | None = None,
                      error_map=None) -> dict:
     """Solve, linearise and emit ``toolpath`` (parsed, whole) window by window, passing
     the program's text to ``write`` in order. ``meta``: what the pipeline puts into the
@@ -177,8 +189,10 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
     Raises WindowMismatch where windows cannot give the whole run's bytes, possibly
     after windows were passed to ``write`` (the caller drops them: the pipeline collects
     them, and a file would be a temporary one); UserError as the whole run does.
-    ``margin`` >= 3: the overlap check starts at an overlap's third pose."""
+    ``margin`` >= 3 (None: MARGIN): the overlap check starts at an overlap's third pose."""
     from postproc.emit.verify import safe_envelope
+
+    margin = MARGIN if margin is None else margin
 
     if margin < 3 or window < 1:
         raise ValueError("windows need window >= 1 and margin >= 3")
@@ -231,7 +245,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
     from postproc.emit.program import program_pieces
     from postproc.kinematics import linearize, solve_joints
     from postproc.kinematics.linearize import note_added, warn_unlinearised
-    from postproc.summary import cycle_minutes
+    from postproc.summary import cycle_bottom_joints, cycle_minutes
 
     rapid_feed = float(machine.controller.rapid_feed)
     bounds = [0, *cuts, n]
@@ -289,6 +303,9 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         figures["lines"] += kept.count(b"\n")
         lo, hi = spec.rows
         _add_ranges(figures, joints.joints[lo:hi])
+        bottoms = cycle_bottom_joints(machine, part, joints)  # (a window's holes are its own)
+        if bottoms is not None:
+            _add_ranges(figures, bottoms)
         first = max(lo - 1, 0)  # the move into the window's first pose is its own
         got = cycle_minutes(np.asarray(part.positions[first:hi], float),
                             np.asarray(part.feeds[first:hi], float), rapid_feed)

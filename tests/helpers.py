@@ -71,3 +71,24 @@ def calibration_truth(machine, tmp_path: Path, seed: int, components: bool):
     truth = tmp_path / "truth.csv"
     truth.write_text(format_error_map(truth_map(machine, seed, components), machine))
     return site, ",".join(f"{v:g}" for v in site), truth
+
+
+def drilled_plate(path: Path) -> Path:
+    """A CL file of contours with drilling cycles between them (cycles of different
+    depths and clearances, each hole higher than the one before: the last hole's
+    clearance is the top of the path), written to ``path``."""
+    lines = ["UNIT/MM", "LOADTL/3", "TLDATA/MILL,10.0,0.0,100.0,0.0,0.0",
+             "SPINDL/3000,RPM,CLW", "COOLNT/FLOOD", "FEDRAT/MMPM,800.0", "RAPID",
+             "GOTO/0.0000,0.0000,20.0000"]
+    for op in range(4):
+        y = 10.0 * op
+        lines += [f"GOTO/{x:.4f},{y:.4f},{-1.0 - op:.4f}" for x in range(0, 40, 2)]
+        lines += ["RAPID", f"GOTO/0.0000,{y:.4f},20.0000",
+                  f"CYCLE/DRILL,FEDTO,{-8.0 - 5 * op:.4f},MMPM,150.0,RAPTO,{13.0 - op:.4f},"
+                  f"RTRCTO,{15.0 - op:.4f}"]
+        lines += [f"GOTO/{5.0 * i:.4f},{y + 5:.4f},{3.0 * i:.4f}" for i in range(6)]
+        lines += ["CYCLE/OFF", "RAPID", f"GOTO/0.0000,{y + 10:.4f},20.0000",
+                  "FEDRAT/MMPM,800.0"]
+    lines += ["COOLNT/OFF", "SPINDL/OFF", "END", "FINI"]
+    path.write_text("\n".join(lines) + "\n")
+    return path

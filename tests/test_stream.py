@@ -5,13 +5,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from postproc.diagnostics import Diagnostics
+from postproc.parse import read_toolpath
 from postproc.pipeline import RunOptions, load_setup, post_stream
 from postproc.windowed import WindowMismatch
 
-from helpers import REPO, SAMPLES, every_corpus_file, need_corpus, run_cli, whole_program
+from helpers import (
+    REPO,
+    SAMPLES,
+    drilled_plate,
+    every_corpus_file,
+    need_corpus,
+    run_cli,
+    whole_program,
+)
 
 MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
 
@@ -86,11 +96,11 @@ def test_cli_streams_into_the_output_file(tmp_path):
     assert whole.stderr.replace("a.ngc", "b.ngc") == streamed.stderr
     drilled = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
                       "--window-poses", "4", "-o", str(tmp_path / "c.nc"))
-    assert drilled.returncode == 0
-    assert "posted whole (drilling cycles are not windowed yet)" in drilled.stderr
-    run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
-            "-o", str(tmp_path / "d.nc"))
+    assert drilled.returncode == 0 and "posted whole" not in drilled.stderr
+    whole_drilled = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine",
+                            "generic-3axis", "-o", str(tmp_path / "d.nc"))
     assert (tmp_path / "c.nc").read_bytes() == (tmp_path / "d.nc").read_bytes()
+    assert whole_drilled.stderr.replace("d.nc", "c.nc") == drilled.stderr
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left
 
 
@@ -194,3 +204,24 @@ def test_batch_streams_a_large_file_into_its_output(tmp_path, monkeypatch):
     assert streamed and outcome.status == "ok", outcome.error
     assert target.read_bytes() == whole.read_bytes()
     assert outcome.output == str(target) and outcome.lines == outcome.summary["blocks"]
+
+
+@pytest.mark.parametrize("piece_bytes", [60, 200, 1000])
+def test_the_first_pass_envelope_is_the_whole_path_s(tmp_path, piece_bytes):
+    """The safe envelope merged piece by piece is the whole path's, with drilling cycles
+    whose holes fall in a later piece than the cycle's start (their clearance is the top
+    of the path)."""
+    from postproc.emit.verify import _tool_radius, safe_envelope
+    from postproc.parse.pieces import toolpath_pieces
+    from postproc.stream import first_pass
+
+    cl = drilled_plate(tmp_path / "plate.cls")
+    machine, _ = load_setup("generic-3axis", RunOptions())
+    pieces = list(toolpath_pieces(cl, diag=Diagnostics(quiet=True), piece_bytes=piece_bytes))
+    assert len(pieces) > 3
+    whole = read_toolpath(cl, diag=Diagnostics(quiet=True))
+    want = safe_envelope(whole)
+    r = _tool_radius(whole)
+    box = first_pass(iter(pieces), machine).box
+    assert np.array_equal(box[0] - r, want.lo) and np.array_equal(box[1] + [r, r, 0.0],
+                                                                    want.hi)

@@ -13,7 +13,15 @@ from postproc.parse import read_toolpath
 from postproc.pipeline import RunOptions, load_setup, post_process_full, with_default_tool
 from postproc.windowed import WindowMismatch, windowed_program
 
-from helpers import REPO, SAMPLES, every_corpus_file, need_corpus, run_cli, whole_program
+from helpers import (
+    REPO,
+    SAMPLES,
+    drilled_plate,
+    every_corpus_file,
+    need_corpus,
+    run_cli,
+    whole_program,
+)
 
 MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
 
@@ -109,8 +117,10 @@ def test_cli_window_poses(tmp_path):
     assert "posted whole" not in windowed.stderr
     cycles = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine", "generic-3axis",
                      "--window-poses", "5")
-    assert cycles.returncode == 0
-    assert "posted whole (drilling cycles are not windowed yet)" in cycles.stderr
+    whole_cycles = run_cli("run", str(SAMPLES / "pocket-3axis.cls"), "--machine",
+                           "generic-3axis")
+    assert cycles.returncode == 0 and "posted whole" not in cycles.stderr
+    assert (cycles.stdout, cycles.stderr) == (whole_cycles.stdout, whole_cycles.stderr)
     bad = run_cli("run", str(cl), "--machine", "xyzac-trt", "--window-poses", "-1")
     assert bad.returncode != 0 and "--window-poses -1" in bad.stderr
     assert "Traceback" not in bad.stderr
@@ -188,3 +198,62 @@ def test_counted_warnings_and_notes_are_the_whole_run_s(tmp_path):
     assert any("feed moves slowed" in m for m in told)
     assert any("linearisation added" in m for m in told)
     assert any("CL arcs written as 1 circular blocks" in m for m in told)
+
+
+def _with_cycles() -> list[Path]:
+    """The samples and corpus files with drilling cycles."""
+    from postproc.parse.records import MoveKind
+
+    out = []
+    for path in [*sorted(SAMPLES.glob("*.cls")), *every_corpus_file()]:
+        try:
+            toolpath = read_toolpath(path, diag=Diagnostics(quiet=True))
+        except UserError:
+            continue
+        if (toolpath.kinds == MoveKind.CYCLE).any():
+            out.append(path)
+    return out
+
+
+@pytest.mark.parametrize("machine", ["generic-3axis", "hermle-c42", "xyzac-trt", "grob-g550"])
+def test_drilling_cycles_in_windows_give_the_whole_run_s_program_and_summary(
+        machine, monkeypatch, tmp_path):
+    """A path with drilling cycles, in windows of 7 poses (seams 4 poses from anything
+    that looks across poses), in memory and streamed in pieces of 200 bytes (a cycle
+    started in one piece drills in the next): the whole run's program, messages and
+    summary (the holes' bottoms in the axis ranges, the cycle time)."""
+    import postproc.stream as stream
+    import postproc.windowed as windowed
+    from postproc.pipeline import post_stream
+    from postproc.summary import run_summary
+
+    monkeypatch.setattr(windowed, "MARGIN", 4)
+    real = stream.stream_program
+    monkeypatch.setattr(stream, "stream_program",
+                        lambda *a, **k: real(*a, **dict(k, piece_bytes=200)))
+    machine_, _ = load_setup(machine, RunOptions())
+    cut = 0
+    files = [drilled_plate(tmp_path / "plate.cls"), *_with_cycles()]
+    assert len(files) >= 4
+    for path in files:
+        whole_diag = Diagnostics(quiet=True)
+        try:
+            whole = post_process_full(path, machine_, None, RunOptions(), whole_diag)
+        except UserError:
+            continue
+        said = run_summary(whole, machine_, output="x.nc", warnings=0).format()
+        diag = Diagnostics(quiet=True)
+        got = post_process_full(path, machine_, None, RunOptions(window=7), diag)
+        assert not any("posted whole" in m for m in diag.messages), path.name
+        assert (got.program, diag.messages) == (whole.program, whole_diag.messages), path.name
+        assert run_summary(got, machine_, output="x.nc", warnings=0).format() == said
+        out: list[bytes] = []
+        diag = Diagnostics(quiet=True)
+        streamed = post_stream(path, machine_, RunOptions(window=7), diag, out.append)
+        assert b"".join(out).decode("utf-8") == whole.program, path.name
+        assert diag.messages == whole_diag.messages, path.name
+        assert run_summary(streamed, machine_, output="x.nc", warnings=0).format() == said
+        if path.name == "plate.cls":
+            assert got.figures["windows"] >= 8 and streamed.figures["windows"] >= 8
+        cut += got.figures["windows"] > 1
+    assert cut >= 1 + (machine != "grob-g550")  # (the corpus's need a tool length there)
