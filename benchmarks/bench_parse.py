@@ -75,10 +75,9 @@ def write_cl_file(path: Path, lines: int, seed: int, three_axis: bool = False) -
                 chunk.append(f"FEDRAT/MMPM,{1000 + 1000 * w:.4f}\n")
             elif w < 0.006:
                 chunk.append(f"$$ pass {r}\n")
-            elif three_axis:
-                chunk.append(f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f}\n")
             else:
-                chunk.append(f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f},"
+                chunk.append(f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f}\n" if three_axis else
+                             f"GOTO/{x[r]:.4f},{y[r]:.4f},{z[r]:.4f},"
                              f"{i[r]:.7f},{j[r]:.7f},{k[r]:.7f}\n")
                 gotos += 1
             if len(chunk) >= 10000:
