@@ -32,6 +32,7 @@ from postproc.emit.window import Window, WindowMismatch
 
 WINDOW_POSES = 65_536  # CL poses a window keeps (its memory: ~1.1 kB each)
 MARGIN = 64  # poses solved and written on each side of a window, and kept plain at seams
+BYTES_PER_POSE = 40  # the program's bytes per CL pose, at least (a motion block: 40-70)
 
 __all__ = ["WINDOW_POSES", "MARGIN", "WindowMismatch", "seams", "windowed_program"]
 
@@ -228,13 +229,18 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
     ``ranges`` (the program check's axis word ranges), ``cycle`` (cutting minutes,
     rapid minutes, cutting mm), ``windows`` and ``report`` (the compensation's against
     ``error_map``, newton, merged over the windows' own poses; None without a map)."""
+    from contextlib import ExitStack
+
+    from postproc.emit.check import program_size
+
     args = (machine, n, cuts, envelope, get, diag, tool_length, meta, write, margin,
             error_map)
-    if error_map is None:
-        return _run_windows(*args)
-    from postproc.compensate import jitnewton
+    with ExitStack() as sizes:  # numba or numpy: by the run's size, not a window's
+        sizes.enter_context(program_size(n * BYTES_PER_POSE))
+        if error_map is not None:
+            from postproc.compensate import jitnewton
 
-    with jitnewton.run_size(n, announce=diag.note):  # numba or numpy: by the run's size
+            sizes.enter_context(jitnewton.run_size(n, announce=diag.note))
         return _run_windows(*args)
 
 

@@ -14,6 +14,7 @@ from postproc.pipeline import RunOptions, load_setup, post_process_full, with_de
 from postproc.windowed import WindowMismatch, windowed_program
 
 from helpers import (
+    CORPUS,
     REPO,
     SAMPLES,
     drilled_plate,
@@ -234,7 +235,8 @@ def test_drilling_cycles_in_windows_give_the_whole_run_s_program_and_summary(
     machine_, _ = load_setup(machine, RunOptions())
     cut = 0
     files = [drilled_plate(tmp_path / "plate.cls"), *_with_cycles()]
-    assert len(files) >= 4
+    corpus = CORPUS.is_dir()  # (without it: the plate and the drilled sample)
+    assert len(files) >= (4 if corpus else 2)
     for path in files:
         whole_diag = Diagnostics(quiet=True)
         try:
@@ -256,4 +258,30 @@ def test_drilling_cycles_in_windows_give_the_whole_run_s_program_and_summary(
         if path.name == "plate.cls":
             assert got.figures["windows"] >= 8 and streamed.figures["windows"] >= 8
         cut += got.figures["windows"] > 1
-    assert cut >= 1 + (machine != "grob-g550")  # (the corpus's need a tool length there)
+    # the plate, and a corpus file but on grob-g550 (where they need a tool length)
+    assert cut >= 1 + (corpus and machine != "grob-g550")
+
+
+def test_windows_of_a_long_program_are_scanned_as_the_whole_program(monkeypatch):
+    """The program check picks its scan (numba kernel or numpy) by the whole program's
+    size, not a window's: the windows of a program above SCAN_JIT_MIN_BYTES go through
+    the kernel (a 4 MB window took 0.21 s on the numpy path, 0.009 s in the kernel), and
+    the program is the same."""
+    import postproc.emit.check as check
+    import postproc.windowed as windowed
+
+    path = SAMPLES / "impeller-5axis.cls"
+    poses = len(read_toolpath(path, diag=Diagnostics(quiet=True)))
+    # the whole program is above the threshold, every window below it
+    monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", poses * windowed.BYTES_PER_POSE - 1)
+    real, calls = check._scan_with_kernel, []
+
+    def kernel(body, *args, **kwargs):
+        calls.append(len(body))
+        return real(body, *args, **kwargs)
+
+    monkeypatch.setattr(check, "_scan_with_kernel", kernel)
+    whole, got, windows = _windowed(path, "xyzac-trt", 40, 8)  # the whole run, then windows
+    assert got == whole and windows > 3
+    assert len(calls) == 1 + windows and calls[0] > check.SCAN_JIT_MIN_BYTES
+    assert max(calls[1:]) < check.SCAN_JIT_MIN_BYTES

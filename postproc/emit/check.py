@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 import re
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -365,17 +367,34 @@ _POW10 = 10.0 ** np.arange(-WIDTH, WIDTH + 1)  # 10**p for p in [-WIDTH, WIDTH]
 SCAN_JIT_MIN_BYTES = 16 << 20  # programs from this size are scanned by the numba kernel
 SCAN_JIT_MIN_BYTES_LOADED = 2 << 20  # ... from this size when numba is imported already
 _SCAN_KERNEL = None
+_RUN_BYTES = 0  # the size of the whole program a window of which is being checked
+
+
+@contextmanager
+def program_size(nbytes: int) -> Iterator[None]:
+    """Inside: the texts checked are windows of a program of about ``nbytes`` bytes
+    (``postproc/windowed.py``), and the scan is chosen by that size, not the window's:
+    windows of a long program are scanned by the kernel as the whole program would be
+    (a 4 MB window: 0.21 s on the numpy path, 0.009 s in the kernel)."""
+    global _RUN_BYTES
+    kept, _RUN_BYTES = _RUN_BYTES, int(nbytes)
+    try:
+        yield
+    finally:
+        _RUN_BYTES = kept
 
 
 def scan_words(body: bytes | bytearray):
-    """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more by the numba
-    kernel of ``_scankernel.py`` (the same words and bits; below that size numba's import
-    costs more than it saves: docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when
-    numba is imported already (a compensation of that run used it), unless
-    ``POSTPROC_NUMBA=0`` or numba cannot be loaded."""
+    """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more (the whole
+    program's size inside :func:`program_size`) by the numba kernel of ``_scankernel.py``
+    (the same words and bits; below that size numba's import costs more than it saves:
+    docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when numba is imported already
+    (a compensation of that run used it), unless ``POSTPROC_NUMBA=0`` or numba cannot be
+    loaded."""
     global _SCAN_KERNEL
     least = SCAN_JIT_MIN_BYTES_LOADED if "numba" in sys.modules else SCAN_JIT_MIN_BYTES
-    if len(body) >= min(least, SCAN_JIT_MIN_BYTES) and _SCAN_KERNEL is not False:
+    size = max(len(body), _RUN_BYTES)
+    if size >= min(least, SCAN_JIT_MIN_BYTES) and _SCAN_KERNEL is not False:
         from postproc.jit import numba_enabled
 
         if numba_enabled():
