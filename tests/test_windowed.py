@@ -285,3 +285,37 @@ def test_windows_of_a_long_program_are_scanned_as_the_whole_program(monkeypatch)
     assert got == whole and windows > 3
     assert len(calls) == 1 + windows and calls[0] > check.SCAN_JIT_MIN_BYTES
     assert max(calls[1:]) < check.SCAN_JIT_MIN_BYTES
+
+
+def test_moves_not_linearised_are_told_once_over_the_whole_path(monkeypatch):
+    """Moves linearisation cannot refine (made up here: three CL lines of the path, two of
+    them within a window's overlap with the next) are one warning in windows as in the
+    whole run: their count over the windows' own poses and the worst of them."""
+    import numpy as np
+
+    import postproc.kinematics as kinematics
+    from postproc.kinematics.linearize import warn_unlinearised
+
+    real = kinematics.linearize
+    path = SAMPLES / "impeller-5axis.cls"
+    lines = np.unique(read_toolpath(path, diag=Diagnostics(quiet=True)).lines)
+    chosen = lines[[20, 61, 62]]
+
+    def stuck(machine, toolpath, joints, *, diag, prev=None, index_map=False):
+        toolpath, joints = real(machine, toolpath, joints, diag=diag, prev=prev,
+                                index_map=index_map)
+        bad = np.flatnonzero(np.isin(toolpath.lines, chosen))
+        tip = np.asarray(toolpath.lines, float)[bad] / 1000.0  # the last line is the worst
+        got = (bad, tip, np.zeros(bad.size), np.asarray(toolpath.lines)[bad])
+        if index_map:
+            joints.meta["unlinearised"] = got
+        else:
+            warn_unlinearised(machine, diag, toolpath.source, bad.size, *got[1:])
+        return toolpath, joints
+
+    monkeypatch.setattr(kinematics, "linearize", stuck)
+    whole, got, windows = _windowed(path, "xyzac-trt", 7, 4)  # asserts the messages
+    assert got == whole and windows > 10
+    _, _, told = whole_program(path, "xyzac-trt")
+    said = [m for m in told if "cannot be linearised" in m]
+    assert len(said) == 1 and "3 move(s)" in said[0] and f":{chosen[-1]}:" in said[0]
