@@ -194,7 +194,6 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
     from postproc.emit.verify import safe_envelope
 
     margin = MARGIN if margin is None else margin
-
     if margin < 3 or window < 1:
         raise ValueError("windows need window >= 1 and margin >= 3")
     singular = singular_poses(machine, toolpath)
