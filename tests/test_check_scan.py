@@ -104,7 +104,8 @@ def test_plane_and_skip_lines_are_found_by_their_literals():
                        for m in pattern.finditer(body)}
             newlines = np.flatnonzero(np.frombuffer(body, dtype=np.uint8) == 10)
             candidates = {int(np.searchsorted(newlines, first))
-                          for first, _ in check._lines_with(bytearray(body), newlines, keys)}
+                          for first, _ in check._lines_with(bytearray(body), newlines,
+                                                            check._find_all(body, keys))}
             assert matched <= candidates, path
 
 
@@ -117,3 +118,33 @@ def test_one_line_programs_are_scanned():
         assert [(v.line, v.message) for v in found] == [(v.line, v.message) for v in old_style]
     found, _ = check.scan_program("G1 X99999", machine)
     assert found and "X99999" in found[0].message
+
+
+def test_kernel_and_find_give_the_same_marks(monkeypatch):
+    """``program_marks``: the keys' offsets and the first nan / inf, found in one compiled
+    pass (large programs) as ``bytes.find`` finds them, over the golden programs (and
+    corrupted copies, with nan, inf and key letters strewn in) and odd texts."""
+    pytest.importorskip("numba")
+    odd = [b"nan", b"NaN inf", b"Xnan Yinf", b"xnan1 naninf", b"(nan)", b"X1NAN\nY-INF",
+           b"infinity nan", b"CYCLE800(CYCLE800(1,\"\",0,57,0,0,0,0,0,", b"OO%O%%",
+           b"PLANE SPATIALPLANE RESET", b"G68.2G68.2G69", b"CC CC CC  CC", b"\xc3nan\xc3"]
+    sets = (check._PLANE_OPEN_KEYS, check._PLANE_CLOSE_KEYS, check._HH_KEYS, check._ISO_KEYS)
+    for body in bodies() + odd:
+        monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 1 << 40)
+        by_find = check.program_marks(body, sets)
+        monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 0)
+        assert check.program_marks(body, sets) == by_find, body[:80]
+    monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 0)
+    hits, first = check.program_marks(b"Xnan X nan Y-INF (a letter before: not a value)",
+                                      sets)
+    assert first == [7, 13] and hits == [[], [], [], []]
+
+
+def test_the_first_control_character_is_reported():
+    """Of several control characters, the first in the program (line and column)."""
+    machine = load_machine("generic-3axis")
+    found, _ = check.scan_program("G1 X1\nG1 X2\x1b\nG1 \x07X3 \x1b\x7f\n", machine)
+    assert [(v.line, v.col, v.message) for v in found] == [
+        (2, 6, "control character '\\x1b' in the block")]
+    found, _ = check.scan_program("G1 X1\nG1 X2\tY3\n", machine)
+    assert found == []  # TAB and the line ends are allowed

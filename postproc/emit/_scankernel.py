@@ -88,3 +88,58 @@ def scan(b, pow10, classes, starts, letters, values, rows, lengths, base, offset
         prev_name = (k & 8) != 0
         i += 1
     return count - base
+
+
+@_njit
+def find_marks(b, keys, key_start, key_len, key_set, first_byte, pos_out, set_out, nan_inf):
+    """One pass over the program bytes ``b`` for what the check looks up besides words:
+
+    - every occurrence of each key (``keys[key_start[k]:key_start[k] + key_len[k]]``, of
+      the set ``key_set[k]``), found as ``bytes.find`` finds them one after another (a
+      key's next occurrence starts after its last), written in order into ``pos_out`` and
+      ``set_out`` while they have room (``first_byte`` (256,) bool: a key starts with the
+      byte); returns the number found (more than the room: call again with more);
+    - ``nan_inf[0]`` / ``[1]``: the first ``nan`` / ``inf`` (any case) with no ASCII
+      letter just before or after it, else -1."""
+    n = b.size
+    nk = key_start.size
+    nxt = np.zeros(nk, np.int64)
+    count = 0
+    cap = pos_out.size
+    nan_inf[0] = -1
+    nan_inf[1] = -1
+    for i in range(n):
+        c = b[i]
+        if first_byte[c]:
+            for k in range(nk):
+                m = key_len[k]
+                if i < nxt[k] or i + m > n:
+                    continue
+                at = key_start[k]
+                j = 0
+                while j < m and b[i + j] == keys[at + j]:
+                    j += 1
+                if j == m:
+                    if count < cap:
+                        pos_out[count] = i
+                        set_out[count] = key_set[k]
+                    count += 1
+                    nxt[k] = i + m
+        low = c | 32 if 65 <= c <= 90 else c
+        if (low == 110 or low == 105) and i + 3 <= n:  # n(an) / i(nf)
+            slot = 0 if low == 110 else 1
+            if nan_inf[slot] < 0:
+                c1 = b[i + 1] | 32 if 65 <= b[i + 1] <= 90 else b[i + 1]
+                c2 = b[i + 2] | 32 if 65 <= b[i + 2] <= 90 else b[i + 2]
+                if (slot == 0 and c1 == 97 and c2 == 110) or (slot == 1 and c1 == 110
+                                                                and c2 == 102):
+                    ok = True
+                    if i > 0:
+                        p = b[i - 1] | 32
+                        ok = not (97 <= p <= 122)
+                    if ok and i + 3 < n:
+                        q = b[i + 3] | 32
+                        ok = not (97 <= q <= 122)
+                    if ok:
+                        nan_inf[slot] = i
+    return count

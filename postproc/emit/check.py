@@ -49,6 +49,8 @@ MAX_CYCLE_LENGTH = 1e4  # mm: depth, clearance, retract, peck of a drilling cycl
 MAX_INVERSE_FEED = 1e6  # 1/min: largest G93 F when the profile gives none
 _CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")  # C0 controls and DEL, TAB allowed
 _PROGRAM_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")  # the same, line ends allowed
+# the bytes of a program that are not control characters (TAB and LF allowed)
+_NOT_CONTROL = bytes(c for c in range(256) if not (c < 32 and c not in (9, 10) or c == 127))
 
 
 def _where(toolpath: Toolpath, line: int) -> Location:
@@ -238,11 +240,11 @@ def _find_all(body: bytes | bytearray, keys: tuple[bytes, ...]) -> list[int]:
     return sorted(hits)
 
 
-def _lines_with(body: bytearray, newlines: np.ndarray, keys: tuple[bytes, ...]
+def _lines_with(body: bytearray, newlines: np.ndarray, hits: list[int]
                 ) -> list[tuple[int, int]]:
     """(first, last) byte offsets (line start, its line end) of the lines of ``body`` that
-    hold one of ``keys``, in order; ``newlines`` the offsets of its line ends."""
-    hits = _find_all(body, keys)
+    hold one of the offsets ``hits`` (sorted), in order; ``newlines`` the offsets of its
+    line ends."""
     if not hits:
         return []
     if newlines.size == 0:  # one line
@@ -279,11 +281,10 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
         start = data.rfind(b"\n", 0, pos) + 1
         return data.count(b"\n", 0, pos) + 1, pos - start + 1
 
-    raw = np.frombuffer(data, dtype=np.uint8)
-    control = np.flatnonzero(((raw < 32) & (raw != 10) & (raw != 9)) | (raw == 127))
-    if control.size:
-        pos = int(control[0])
-        out.append(Violation(*line_of(pos), f"control character {chr(raw[pos])!r} in the "
+    control = data.translate(None, _NOT_CONTROL)  # the control characters, in one pass
+    if control:
+        pos = min(data.find(bytes([c])) for c in set(control))
+        out.append(Violation(*line_of(pos), f"control character {chr(data[pos])!r} in the "
                              "block"))
     # blank comments keeping every byte's position (line and column stay right)
     body = _COMMENT_PAREN.sub(lambda m: b" " * len(m.group(0)), data)
@@ -300,22 +301,16 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
             if not 0 <= seconds <= ctrl.max_dwell:
                 out.append(Violation(*line_of(m.start(1)), f"dwell {m.group(1).decode()} s "
                                      f"is outside 0..{ctrl.max_dwell:g} s"))
-    lower = body.lower()
-    for token in (b"nan", b"inf"):
-        at = lower.find(token)
-        while at >= 0:
-            before = lower[at - 1:at] if at else b" "
-            after = lower[at + 3:at + 4]
-            if not before.isalpha() and not after.isalpha():
-                out.append(Violation(*line_of(at), "a value that is not a finite number"))
-                break
-            at = lower.find(token, at + 1)
-    del lower  # a copy of the whole text
+    skip_keys = _HH_KEYS if heidenhain else _ISO_KEYS
+    (open_at, close_at, skip_at), not_finite = program_marks(
+        body, (_PLANE_OPEN_KEYS, _PLANE_CLOSE_KEYS, skip_keys))
+    for at in not_finite:
+        out.append(Violation(*line_of(at), "a value that is not a finite number"))
     newlines = np.flatnonzero(np.frombuffer(body, dtype=np.uint8) == 10)
     lines_total = newlines.size + 1
     plane = np.zeros(0, dtype=bool)
-    opens = np.searchsorted(newlines, _find_all(body, _PLANE_OPEN_KEYS))
-    closes = np.searchsorted(newlines, _find_all(body, _PLANE_CLOSE_KEYS))
+    opens = np.searchsorted(newlines, open_at)
+    closes = np.searchsorted(newlines, close_at)
     if opens.size:  # lines inside a tilted work plane: X Y Z are in the plane's frame
         state = np.zeros(lines_total + 1, dtype=np.int64)
         np.add.at(state, opens, 1)
@@ -324,7 +319,7 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
         plane = np.cumsum(state)[:lines_total] > 0
     body = bytearray(body)
     skip = _HH_SKIP if heidenhain else _ISO_SKIP
-    for first, last in _lines_with(body, newlines, _HH_KEYS if heidenhain else _ISO_KEYS):
+    for first, last in _lines_with(body, newlines, skip_at):
         m = skip.match(body, first, last)  # a line whose words are not positions or ranges
         if m is None:
             continue
@@ -384,6 +379,71 @@ def program_size(nbytes: int) -> Iterator[None]:
         _RUN_BYTES = kept
 
 
+def _kernels(size: int):
+    """The numba kernels module (``_scankernel``) for a program of ``size`` bytes, or None
+    for the numpy path (see :func:`scan_words`)."""
+    global _SCAN_KERNEL
+    least = SCAN_JIT_MIN_BYTES_LOADED if "numba" in sys.modules else SCAN_JIT_MIN_BYTES
+    if max(size, _RUN_BYTES) < min(least, SCAN_JIT_MIN_BYTES) or _SCAN_KERNEL is False:
+        return None
+    from postproc.jit import numba_enabled
+
+    if not numba_enabled():
+        return None
+    try:
+        from postproc.emit import _scankernel
+    except Exception:  # noqa: BLE001 - numba missing or broken: the numpy path
+        _SCAN_KERNEL = False
+        return None
+    if _SCAN_KERNEL is None:
+        _SCAN_KERNEL = _scankernel.scan
+    return _scankernel
+
+
+def program_marks(body: bytes, key_sets: tuple[tuple[bytes, ...], ...]
+                  ) -> tuple[list[list[int]], list[int]]:
+    """What the check looks up in the program bytes ``body`` besides its words: the sorted
+    offsets of every occurrence of the keys of each of ``key_sets`` (as ``bytes.find``
+    finds them), and the offsets of the first ``nan`` and the first ``inf`` (any case, no
+    ASCII letter next to it), those found. Programs the kernel scans (:func:`scan_words`)
+    in one compiled pass; the others with ``bytes.find``."""
+    kernels = _kernels(len(body))
+    if kernels is None:
+        lower = body.lower()
+        first = []
+        for token in (b"nan", b"inf"):
+            at = lower.find(token)
+            while at >= 0:
+                before = lower[at - 1:at] if at else b" "
+                after = lower[at + 3:at + 4]
+                if not before.isalpha() and not after.isalpha():
+                    first.append(at)
+                    break
+                at = lower.find(token, at + 1)
+        return [_find_all(body, keys) for keys in key_sets], first
+    keys = [k for ks in key_sets for k in ks]
+    flat = np.frombuffer(b"".join(keys), dtype=np.uint8)
+    length = np.array([len(k) for k in keys], dtype=np.int64)
+    start = np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64)
+    which = np.repeat(np.arange(len(key_sets)), [len(ks) for ks in key_sets]).astype(np.int64)
+    first_byte = np.zeros(256, dtype=np.bool_)
+    first_byte[[k[0] for k in keys]] = True
+    b = np.frombuffer(body, dtype=np.uint8)
+    b.flags.writeable = False  # the kernel's cached type
+    nan_inf = np.empty(2, np.int64)
+    room = 4096
+    while True:
+        pos, sets = np.empty(room, np.int64), np.empty(room, np.int64)
+        count = kernels.find_marks(b, flat, start, length, which, first_byte, pos, sets,
+                                   nan_inf)
+        if count <= room:
+            break
+        room = count
+    pos, sets = pos[:count], sets[:count]
+    hits = [np.sort(pos[sets == j]).tolist() for j in range(len(key_sets))]
+    return hits, [int(x) for x in nan_inf if x >= 0]
+
+
 def scan_words(body: bytes | bytearray):
     """``_scan_chunks`` of ``body``; programs of SCAN_JIT_MIN_BYTES and more (the whole
     program's size inside :func:`program_size`) by the numba kernel of ``_scankernel.py``
@@ -391,21 +451,8 @@ def scan_words(body: bytes | bytearray):
     docs/performance.md), from SCAN_JIT_MIN_BYTES_LOADED when numba is imported already
     (a compensation of that run used it), unless ``POSTPROC_NUMBA=0`` or numba cannot be
     loaded."""
-    global _SCAN_KERNEL
-    least = SCAN_JIT_MIN_BYTES_LOADED if "numba" in sys.modules else SCAN_JIT_MIN_BYTES
-    size = max(len(body), _RUN_BYTES)
-    if size >= min(least, SCAN_JIT_MIN_BYTES) and _SCAN_KERNEL is not False:
-        from postproc.jit import numba_enabled
-
-        if numba_enabled():
-            try:
-                from postproc.emit._scankernel import scan
-
-                _SCAN_KERNEL = scan
-            except Exception:  # noqa: BLE001 - numba missing or broken: the numpy path
-                _SCAN_KERNEL = False
-        if _SCAN_KERNEL:
-            return _scan_with_kernel(body)
+    if _kernels(len(body)) is not None:
+        return _scan_with_kernel(body)
     return _scan_chunks(body)
 
 
