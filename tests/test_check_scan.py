@@ -148,3 +148,15 @@ def test_the_first_control_character_is_reported():
         (2, 6, "control character '\\x1b' in the block")]
     found, _ = check.scan_program("G1 X1\nG1 X2\tY3\n", machine)
     assert found == []  # TAB and the line ends are allowed
+
+
+def test_comments_are_blanked_as_the_regex_blanks_them(monkeypatch):
+    """``blank_comments`` by find (few comments) and by regex (many) give the same bytes."""
+    odd = [b"(a)(b) ;c(d)\n(e;f)\n((g)\n(h\n)i;", b"(", b";", b"x(y", b";;\n;", b"()",
+           b"(a\n(b)", b"N10 (TOOL 1) G1 X1 ; note (x)\n"]
+    for body in bodies() + odd:
+        monkeypatch.setattr(check, "FEW_COMMENTS", 1 << 40)
+        by_find = check.blank_comments(body)
+        monkeypatch.setattr(check, "FEW_COMMENTS", -1)
+        by_regex = check.blank_comments(body)
+        assert by_find == by_regex and len(by_find) == len(body), body[:80]

@@ -229,6 +229,42 @@ _PLANE_OPEN_KEYS = (b"PLANE SPATIAL", b"G68.2", b"CYCLE800(")
 _PLANE_CLOSE_KEYS = (b"PLANE RESET", b"G69", b'CYCLE800(1,"",0,57,0,0,0,0,0,')
 
 
+FEW_COMMENTS = 4096  # programs with fewer comment marks are blanked by find, not regex
+
+
+def blank_comments(data: bytes) -> bytes:
+    """``data`` with every comment, ``(...)`` on one line and ``;`` to the line's end,
+    turned into as many blanks (every other byte keeps its place): what
+    ``_COMMENT_PAREN`` then ``_COMMENT_SEMI`` substitute, found with ``bytes.find`` where
+    there are few (a long program has a handful; the two regex passes took 0.2 s over
+    60 MB)."""
+    first = data.find(b"(")
+    semi = data.find(b";")
+    if first < 0 and semi < 0:
+        return data
+    marks = (data.count(b"(", first) if first >= 0 else 0) + (
+        data.count(b";", semi) if semi >= 0 else 0)
+    if marks > FEW_COMMENTS:
+        body = _COMMENT_PAREN.sub(lambda m: b" " * len(m.group(0)), data)
+        return _COMMENT_SEMI.sub(lambda m: b" " * len(m.group(0)), body)
+    buf = bytearray(data)
+    at = first
+    while at >= 0:  # "(" up to the first ")" before the line's end
+        close, end = buf.find(b")", at + 1), buf.find(b"\n", at + 1)
+        if close >= 0 and (end < 0 or close < end):
+            buf[at:close + 1] = b" " * (close + 1 - at)
+            at = buf.find(b"(", close + 1)
+        else:
+            at = buf.find(b"(", at + 1)
+    at = buf.find(b";")
+    while at >= 0:  # ";" to the line's end
+        end = buf.find(b"\n", at)
+        end = len(buf) if end < 0 else end
+        buf[at:end] = b" " * (end - at)
+        at = buf.find(b";", end)
+    return bytes(buf)
+
+
 def _find_all(body: bytes | bytearray, keys: tuple[bytes, ...]) -> list[int]:
     """Sorted offsets of every occurrence of each of ``keys`` in ``body``."""
     hits = []
@@ -287,8 +323,7 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
         out.append(Violation(*line_of(pos), f"control character {chr(data[pos])!r} in the "
                              "block"))
     # blank comments keeping every byte's position (line and column stay right)
-    body = _COMMENT_PAREN.sub(lambda m: b" " * len(m.group(0)), data)
-    body = _COMMENT_SEMI.sub(lambda m: b" " * len(m.group(0)), body)
+    body = blank_comments(data)
     heidenhain = ctrl.dialect == "heidenhain"
     if heidenhain:
         for m in _HH_TOOL.finditer(body):
