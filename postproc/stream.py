@@ -196,7 +196,7 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
         r = _tool_radius(skeleton)
         envelope = Envelope(facts.box[0] - r, facts.box[1] + np.array([r, r, 0.0]), r)
     cuts = seams_of(facts.plain, facts.singular, window, margin)
-    note_path(machine, diag, facts.singular, str(path), lambda i: facts.singular_line)
+    note_path(machine, diag, skeleton, length, facts.singular, lambda i: facts.singular_line)
     if kept == [None]:  # too many to keep: read again (the first pass told its messages)
         kept = toolpath_pieces(path, diag=Diagnostics(quiet=True), **read_options, **extra)
     buffer = _Buffer(kept, skeleton, facts.n)

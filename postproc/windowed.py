@@ -197,7 +197,7 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
     if margin < 3 or window < 1:
         raise ValueError("windows need window >= 1 and margin >= 3")
     singular = singular_poses(machine, toolpath)
-    note_path(machine, diag, singular, toolpath.source, lambda i: int(toolpath.lines[i]))
+    note_path(machine, diag, toolpath, tool_length, singular, lambda i: int(toolpath.lines[i]))
     cuts = seams_of(plain_poses(toolpath, machine, singular), singular, window, margin)
     return run_windows(machine, len(toolpath), cuts, safe_envelope(toolpath),
                        lambda s, e: window_toolpath(toolpath, s, e), diag=diag,
@@ -205,18 +205,20 @@ def windowed_program(machine, toolpath, *, diag: Diagnostics, tool_length: float
                        error_map=error_map)
 
 
-def note_path(machine, diag: Diagnostics, singular: np.ndarray | None, source: str,
-              line_of: Callable[[int], int]) -> None:
-    """The notes the whole run's solve gives of the whole path (the windows' own notes
-    count their windows only and are not told): the singular poses (``line_of(i)``: the
-    CL line of pose i)."""
+def note_path(machine, diag: Diagnostics, toolpath, tool_length: float,
+              singular: np.ndarray | None, line_of: Callable[[int], int]) -> None:
+    """What the whole run's solve tells of the whole path (a window's solve sees its own
+    poses and events only): the tools sharing one length (told once: the windows' solves
+    then leave it out) and the singular poses (``singular`` (N,) bool; ``line_of(i)``:
+    the CL line of pose i). ``toolpath``: the path's first poses and every event."""
     from postproc.diagnostics import Location
-    from postproc.kinematics.solve import note_singular
+    from postproc.kinematics.solve import note_singular, warn_one_tool_length
 
+    warn_one_tool_length(machine, toolpath, tool_length, diag)
     if singular is not None and singular.any():
         i = int(np.argmax(singular))
         note_singular(machine, diag, int(singular.sum()), singular.size,
-                      Location(source, line_of(i)))
+                      Location(toolpath.source, line_of(i)))
 
 
 def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
@@ -260,7 +262,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
     tail_from = -1  # ... the whole path's pose that text starts at
     figures = {"lines": 0, "poses": 0, "low": None, "high": None, "windows": len(bounds) - 1,
                "cycle": (0.0, 0.0, 0.0), "report": None}
-    reports: list = []  # (report, meta, lo, hi) of every window, compensated
+    reports: list = []  # (report, kept stats, blend, counted poses) of every window
     counts = EmitCounts()  # the emitter's notes, over the windows' own poses
     stuck: list = []  # (tip, ang, CL lines) of the moves not linearised, own poses
     source = ""
@@ -320,17 +322,19 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
     warn_unlinearised(machine, diag, source, tip.size, tip, ang, lines)
     note_added(machine, diag, figures["poses"] - n)
     if error_map is not None:
-        from postproc.compensate.compensate import merged_report
+        from postproc.compensate.compensate import merged_report, warn_past_limits
         from postproc.compensate.hold import merged_blend
         from postproc.emit.check import check_compensation
 
         report = figures["report"] = merged_report([r[:2] for r in reports])
         empty = np.zeros((0, machine.k))  # (the per-pose checks ran window by window)
         check_compensation(machine, first_part, empty, empty, report)
+        error_map.warn_clamped(diag, np.sum([r[3][0] for r in reports], axis=0))
         diag.note(report.summary())
         blend = merged_blend([r[2] for r in reports])
         if blend.candidates:
             diag.note(blend.summary())
+        warn_past_limits(machine, diag, np.concatenate([r[3][1] for r in reports]))
     tell(counts, diag)
     return figures
 
@@ -353,11 +357,13 @@ def _compensated(machine, error_map, part, joints, wdiag: Diagnostics, reports: 
 
     nominal = joints
     joints, report = compensate_joints(machine, error_map, part, joints, optimizer="newton",
-                                       diag=wdiag)
+                                       diag=wdiag, tell_counts=False)
     check_compensation(machine, part, nominal.joints, joints.joints, None)
     lo, hi = int(refined[a]), int(refined[b]) if b is not None else len(part)
     blend = joints.meta.pop("compensation_blend_report")
-    reports.append((report, kept_stats(joints.meta, lo, hi), (blend, lo, hi)))
+    counted = (joints.meta["compensation_clamped"][lo:hi].sum(axis=0),
+               joints.meta["compensation_past_limits"][lo:hi])
+    reports.append((report, kept_stats(joints.meta, lo, hi), (blend, lo, hi), counted))
     return joints
 
 

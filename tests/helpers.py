@@ -73,15 +73,19 @@ def calibration_truth(machine, tmp_path: Path, seed: int, components: bool):
     return site, ",".join(f"{v:g}" for v in site), truth
 
 
-def drilled_plate(path: Path) -> Path:
+def drilled_plate(path: Path, second_tool: bool = False) -> Path:
     """A CL file of contours with drilling cycles between them (cycles of different
     depths and clearances, each hole higher than the one before: the last hole's
-    clearance is the top of the path), written to ``path``."""
+    clearance is the top of the path), written to ``path``; ``second_tool``: the last two
+    operations with tool 5."""
     lines = ["UNIT/MM", "LOADTL/3", "TLDATA/MILL,10.0,0.0,100.0,0.0,0.0",
              "SPINDL/3000,RPM,CLW", "COOLNT/FLOOD", "FEDRAT/MMPM,800.0", "RAPID",
              "GOTO/0.0000,0.0000,20.0000"]
     for op in range(4):
         y = 10.0 * op
+        if second_tool and op == 2:
+            lines += ["LOADTL/5", "TLDATA/MILL,8.0,0.0,100.0,0.0,0.0", "SPINDL/3000,RPM,CLW",
+                      "FEDRAT/MMPM,800.0"]
         lines += [f"GOTO/{x:.4f},{y:.4f},{-1.0 - op:.4f}" for x in range(0, 40, 2)]
         lines += ["RAPID", f"GOTO/0.0000,{y:.4f},20.0000",
                   f"CYCLE/DRILL,FEDTO,{-8.0 - 5 * op:.4f},MMPM,150.0,RAPTO,{13.0 - op:.4f},"

@@ -535,4 +535,4 @@ def test_newton_is_exact_across_table_pieces_and_clamped_ends():
     assert np.max(np.linalg.norm(ka - path.axes / np.linalg.norm(path.axes, axis=1)[:, None],
                                  axis=1)) < 1e-9
     assert report.before_max_um > 5.0
-    assert any("outside its measured range" in w for w in diag.warnings)
+    assert any("outside the measured range [-5, 5] mm of its table" in w for w in diag.warnings)

@@ -181,12 +181,18 @@ def test_clamped_outside_range_warns_once(trt):
     t = m.tables[0]
     v = t.evaluate(np.array([-50.0, 0.0, 50.0, 60.0]))[:, 0]
     assert np.allclose(v, [1.0, 1.5, 2.0, 2.0])
-    t.evaluate(np.array([99.0]))
+    q = np.zeros((5, trt.k))
+    q[:, trt.letters.index("X")] = [-50.0, 0.0, 50.0, 60.0, 10.0]
+    outside = m.clamped_poses(tuple(trt.letters), q)
+    assert outside[:, 0].tolist() == [True, False, True, True, False]  # the ends are in
     diag = Diagnostics(quiet=True)
-    m.warn_clamped(diag)
-    m.warn_clamped(diag)
+    m.warn_clamped(diag, outside.sum(axis=0))
+    m.warn_clamped(diag, outside.sum(axis=0))
     assert len(diag.warnings) == 1
-    assert diag.warnings[0].startswith("c.csv:1:1: warning: 4 evaluation(s) of the X table")
+    assert diag.warnings[0] == ("c.csv:1:1: warning: 3 corrected pose(s) put the X axis "
+                                "outside the measured range [-10, 10] mm of its table; the "
+                                "values at the ends are used (clamped)")
+    assert t.clamped == 0
 
 
 @settings(max_examples=40, deadline=None)

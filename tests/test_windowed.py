@@ -127,9 +127,15 @@ def test_cli_window_poses(tmp_path):
     assert "Traceback" not in bad.stderr
 
 
-@pytest.mark.parametrize("machine", ["xyzac-trt", "grob-g550"])
-def test_compensated_windows_equal_the_whole_run(machine, tmp_path):
+@pytest.mark.parametrize("machine,sample", [
+    ("xyzac-trt", "cone-frustum-5axis.cls"), ("grob-g550", "cone-frustum-5axis.cls"),
+    ("dmu-65-monoblock", "impeller-5axis.cls"), ("xyzac-trt", "short tables")])
+def test_compensated_windows_equal_the_whole_run(machine, sample, tmp_path):
+    """The program, the report and every message; "short tables": a map whose X and Y
+    tables the path leaves (the clamped poses are counted over the path, not per
+    window)."""
     from postproc.compensate import load_error_map
+    from postproc.compensate.mapfile import parse_error_map
 
     errors = tmp_path / "map.csv"
     assert run_cli("errors", "synth", "--machine", machine, "--seed", "5", "-o",
@@ -137,15 +143,23 @@ def test_compensated_windows_equal_the_whole_run(machine, tmp_path):
     options = RunOptions(errors=errors, tool_length=120.0)
     mach, _ = load_setup(machine, options)
     error_map = load_error_map(errors, mach)
-    whole = post_process_full(SAMPLES / "cone-frustum-5axis.cls", mach, error_map, options,
-                              Diagnostics(quiet=True))
+    if sample == "short tables":
+        sample = "cone-frustum-5axis.cls"
+        error_map = parse_error_map("X, EXX, EAX\n-10, 2e-3, 1e-5\n10, -1e-3, 3e-5\n#\n"
+                                    "Y, EYY\n-5, 0.004\n5, -0.004\n#\nX0C, B0C\n0.02, "
+                                    "6e-5\n", "short.csv", mach)
+    told = Diagnostics(quiet=True)
+    whole = post_process_full(SAMPLES / sample, mach, error_map, options, told)
     diag = Diagnostics(quiet=True)
-    windowed = post_process_full(SAMPLES / "cone-frustum-5axis.cls", mach, error_map,
+    windowed = post_process_full(SAMPLES / sample, mach, error_map,
                                  RunOptions(errors=errors, tool_length=120.0, window=6), diag)
     assert not any("posted whole" in m for m in diag.messages)
     assert windowed.figures["windows"] > 3
     assert windowed.program == whole.program
     assert windowed.report.summary() == whole.report.summary()
+    assert diag.messages == told.messages
+    if error_map.source == "short.csv":
+        assert any("corrected pose(s) put the X axis outside" in m for m in told.messages)
 
 
 def test_a_window_first_row_does_not_count_against_the_line_length():
@@ -319,3 +333,14 @@ def test_moves_not_linearised_are_told_once_over_the_whole_path(monkeypatch):
     _, _, told = whole_program(path, "xyzac-trt")
     said = [m for m in told if "cannot be linearised" in m]
     assert len(said) == 1 and "3 move(s)" in said[0] and f":{chosen[-1]}:" in said[0]
+
+
+def test_the_tools_sharing_one_length_are_told_of_the_whole_path(tmp_path):
+    """On a machine whose tool-side rotary axis puts the tool length into the axis values,
+    a path with two tools gets one warning naming both, as the whole run gives it, though
+    each window sees one tool only."""
+    cl = drilled_plate(tmp_path / "two-tools.cls", second_tool=True)
+    whole, got, windows = _windowed(cl, "grob-g550", 7, 4)  # asserts the messages
+    assert whole is not None and got == whole and windows >= 8
+    _, _, told = whole_program(cl, "grob-g550")
+    assert sum("2 tools (T3, T5) on grob-g550" in m for m in told) == 1

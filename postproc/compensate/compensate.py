@@ -141,12 +141,15 @@ def _wrap_modulo(machine, q: np.ndarray, q0: np.ndarray) -> np.ndarray:
 def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
                       optimizer: str = "newton", seed: int = 0,
                       diag: Diagnostics | None = None, tool_length: float | None = None,
-                      settings: PopulationSettings | None = None):
+                      settings: PopulationSettings | None = None, tell_counts: bool = True):
     """Correct ``joints`` (a JointPath solved for ``toolpath`` on the nominal machine) so
     that the erroneous machine described by ``error_map`` reaches the CL poses of
     ``toolpath`` (its positions (N, 3) mm and axes (N, 3)).
 
-    Returns ``(JointPath, CompensationReport)``; notes the report on ``diag``."""
+    Returns ``(JointPath, CompensationReport)``; notes the report on ``diag``. Without
+    ``tell_counts`` (a window of a longer path) the warnings that count poses (outside a
+    table's range, past the limits) are left to the caller, who counts them over the poses
+    it keeps (``meta["compensation_clamped"]``, ``meta["compensation_past_limits"]``)."""
     t0 = time.perf_counter()
     q0 = np.asarray(joints.joints, dtype=float)
     if q0.shape[0] != len(toolpath):
@@ -175,7 +178,9 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
                                         length, solve_again)
     evals += extra[0] / max(q0.shape[0], 1)
     q = _wrap_modulo(machine, q, q0)
-    error_map.warn_clamped(diag)
+    clamped = error_map.clamped_poses(tuple(joints.letters), q)
+    if tell_counts:
+        error_map.warn_clamped(diag, clamped.sum(axis=0))
     stated = error_map.meta.get("machine", "").split()
     if diag is not None and stated and stated[0] != machine.name:
         diag.warn(f"this map was made for machine {stated[0]!r}, not {machine.name!r} (the "
@@ -193,11 +198,11 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
         diag.note(report.summary())
         if blend.candidates:
             diag.note(blend.summary())
-        if np.any(outside):
-            j = int(np.argmax(outside.any(axis=0)))
-            diag.warn(f"compensation moved {int(outside.any(axis=1).sum())} pose(s) past the"
-                      f" limits of axis {machine.axes[j].letter} (by the size of the errors)")
+        if tell_counts:
+            warn_past_limits(machine, diag, outside)
     meta = dict(joints.meta)
+    meta["compensation_clamped"] = clamped  # (N, T) bool: outside table t's range
+    meta["compensation_past_limits"] = outside  # (N, k) bool: past the axis limits
     meta["compensation"] = report.as_dict()
     meta["compensation_held"] = held  # (N,) bool: orientation not exact (axis held)
     meta["compensation_blend"] = blend.as_dict()
@@ -206,6 +211,15 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
     # that reports over part of the poses only (postproc/windowed.py)
     meta["compensation_errors"] = (tb, ta, ob, oa)
     return replace(joints, joints=q, meta=meta), report
+
+
+def warn_past_limits(machine, diag: Diagnostics, outside: np.ndarray) -> None:
+    """The warning of the poses compensation moved past the limits (``outside`` (N, k)
+    bool, the axes past them: named, the first such axis)."""
+    if np.any(outside):
+        j = int(np.argmax(outside.any(axis=0)))
+        diag.warn(f"compensation moved {int(outside.any(axis=1).sum())} pose(s) past the"
+                  f" limits of axis {machine.axes[j].letter} (by the size of the errors)")
 
 
 def kept_stats(meta: dict, lo: int, hi: int) -> tuple:

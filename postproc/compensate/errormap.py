@@ -234,21 +234,35 @@ class ErrorMap:
         by = self.by_name()
         return [([by[n].slot for n in t.names], t.pieces_T(x)) for t in tables]
 
-    def warn_clamped(self, diag: Diagnostics | None) -> None:
-        """One warning per table that was evaluated outside its measured range."""
+    def clamped_poses(self, letters: tuple[str, ...], q: np.ndarray) -> np.ndarray:
+        """(N, T) bool: pose i puts the axis of table t (``letters`` the columns of the
+        joints ``q`` (N, k), mm / rad) outside the table's measured range, where its values
+        at the ends are used (periodic tables are never outside)."""
+        out = np.zeros((q.shape[0], len(self.tables)), dtype=bool)
+        for t, table in enumerate(self.tables):
+            if table.periodic or table.axis not in letters:
+                continue
+            x = q[:, letters.index(table.axis)]
+            out[:, t] = (x < table.lo - 1e-12) | (x > table.hi + 1e-12)
+        return out
+
+    def warn_clamped(self, diag: Diagnostics | None, counts: np.ndarray) -> None:
+        """One warning per table with corrected poses outside its measured range
+        (``counts`` (T,): how many, :meth:`clamped_poses` summed)."""
+        for table in self.tables:
+            table.clamped = 0  # (the solver's count of evaluations, for its tests)
         if diag is None:
             return
-        for t in self.tables:
-            if t.clamped:
+        for t, count in zip(self.tables, counts, strict=True):
+            if count:
                 unit, scale = ("deg", 180.0 / math.pi) if t.rotary else ("mm", 1.0)
                 diag.warn_once(
                     f"errormap-clamp:{self.source}:{t.line}",
-                    f"{t.clamped} evaluation(s) of the {t.axis} table lie outside its"
-                    f" measured range [{t.lo * scale:g}, {t.hi * scale:g}] {unit};"
-                    " the values at the ends are used (clamped)",
+                    f"{int(count)} corrected pose(s) put the {t.axis} axis outside the "
+                    f"measured range [{t.lo * scale:g}, {t.hi * scale:g}] {unit} of its "
+                    "table; the values at the ends are used (clamped)",
                     Location(self.source, t.line),
                 )
-                t.clamped = 0
 
     def is_zero(self) -> bool:
         return not any(self.constants.values()) and all(

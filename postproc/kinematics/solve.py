@@ -68,16 +68,17 @@ def _first_pose_out_of_limits(theta: np.ndarray, singular: np.ndarray,
         raise LimitViolation(i, j, float(theta[0, i, j]), rules[j].lo, rules[j].hi)
 
 
-def _warn_one_tool_length(machine: Machine, toolpath, length: float, diag: Diagnostics) -> None:
+def warn_one_tool_length(machine: Machine, toolpath, length: float, diag: Diagnostics) -> None:
     """A tool-side rotary axis puts the tool length into the joint values, and one
-    program uses one length: say so when the CL file changes tools."""
+    program uses one length: say so (once) when the CL file changes tools."""
     if not machine.has_tool_rotary or machine.controller.output_mode == "tcp":
         return
     from postproc.parse.records import ToolChange
 
     tools = sorted({e.tool for e in getattr(toolpath, "events", ()) if isinstance(e, ToolChange)})
     if len(tools) > 1:
-        diag.warn(
+        diag.warn_once(
+            "one-tool-length",
             f"{len(tools)} tools (T{', T'.join(map(str, tools))}) on {machine.name}, whose "
             f"tool-side rotary axis puts the tool length into the axis values: every tool "
             f"is taken as {length:g} mm long; post each tool separately with --tool-length, "
@@ -105,7 +106,7 @@ def solve_joints(
     """
     length = machine.tool_length if tool_length is None else float(tool_length)
     if diag is not None:
-        _warn_one_tool_length(machine, toolpath, length, diag)
+        warn_one_tool_length(machine, toolpath, length, diag)
     positions = np.asarray(toolpath.positions, dtype=float).reshape(-1, 3)
     axes = np.asarray(toolpath.axes, dtype=float).reshape(-1, 3)
     n = positions.shape[0]
