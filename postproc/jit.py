@@ -40,14 +40,14 @@ def cached(dispatcher) -> bool:
 
 
 def compile_text_kernels() -> float:
-    """Compile (or load) the text kernels, the program check's word scan and the reader's
-    number reader, and cache them on disk; returns the seconds it took."""
+    """Compile (or load) the text kernels, the program check's word scan and lookups and
+    the reader's number reader, and cache them on disk; returns the seconds it took."""
     import time
 
     import numpy as np
 
     from postproc.emit import check
-    from postproc.emit._scankernel import scan
+    from postproc.emit._scankernel import find_marks, scan
     from postproc.parse import fastlane
     from postproc.parse._numkernel import read_csv
 
@@ -58,4 +58,9 @@ def compile_text_kernels() -> float:
          np.empty(size, np.int64), np.empty(size, np.uint8), np.empty(size),
          np.empty(size, np.int64), np.empty(size, np.int64), 0, 0, 0)
     read_csv(np.frombuffer(b"1.5,-2,3e2", dtype=np.uint8), np.empty(3), fastlane._POW10)
+    b = np.frombuffer(body, dtype=np.uint8)
+    b.flags.writeable = False  # (the type check.program_marks calls it with)
+    find_marks(b, np.frombuffer(b"G1", dtype=np.uint8), np.zeros(1, np.int64),
+               np.full(1, 2, np.int64), np.zeros(1, np.int64), np.zeros(256, np.bool_),
+               np.empty(4, np.int64), np.empty(4, np.int64), np.empty(2, np.int64))
     return time.perf_counter() - t0

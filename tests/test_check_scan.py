@@ -160,3 +160,18 @@ def test_comments_are_blanked_as_the_regex_blanks_them(monkeypatch):
         monkeypatch.setattr(check, "FEW_COMMENTS", -1)
         by_regex = check.blank_comments(body)
         assert by_find == by_regex and len(by_find) == len(body), body[:80]
+
+
+def test_the_ahead_of_time_compile_covers_the_marks_kernel(monkeypatch):
+    """``python -m postproc.compensate.jitnewton`` (``jit.compile_text_kernels``) compiles
+    the lookup kernel for the types the check calls it with: a first large run loads it
+    from the cache rather than compiling it (1.3 s here)."""
+    pytest.importorskip("numba")
+    from postproc.emit._scankernel import find_marks
+    from postproc.jit import compile_text_kernels
+
+    compile_text_kernels()
+    before = list(find_marks.signatures)
+    monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 0)
+    check.program_marks(b"N10 G1 X1 CC X1\n", (check._HH_KEYS, check._PLANE_OPEN_KEYS))
+    assert list(find_marks.signatures) == before and len(before) == 1
