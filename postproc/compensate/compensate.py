@@ -201,8 +201,9 @@ def compensate_joints(machine, error_map: ErrorMap, toolpath, joints, *,
         if tell_counts:
             warn_past_limits(machine, diag, outside)
     meta = dict(joints.meta)
-    meta["compensation_clamped"] = clamped  # (N, T) bool: outside table t's range
-    meta["compensation_past_limits"] = outside  # (N, k) bool: past the axis limits
+    if not tell_counts:  # for the caller to count over its poses
+        meta["compensation_clamped"] = clamped  # (N, T) bool: outside table t's range
+        meta["compensation_past_limits"] = outside  # (N, k) bool: past the axis limits
     meta["compensation"] = report.as_dict()
     meta["compensation_held"] = held  # (N,) bool: orientation not exact (axis held)
     meta["compensation_blend"] = blend.as_dict()
