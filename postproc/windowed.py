@@ -248,6 +248,7 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
 def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                  diag: Diagnostics, tool_length: float, meta: dict,
                  write: Callable[[bytes], None], margin: int, error_map) -> dict:
+    from postproc.emit.check import ScanState
     from postproc.emit.notes import EmitCounts, tell
     from postproc.emit.program import program_pieces
     from postproc.kinematics import linearize, solve_joints
@@ -264,6 +265,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                "cycle": (0.0, 0.0, 0.0), "report": None}
     reports: list = []  # (report, kept stats, blend, counted poses) of every window
     counts = EmitCounts()  # the emitter's notes, over the windows' own poses
+    scan_state = ScanState()  # the feed mode the program check carries across windows
     stuck: list = []  # (tip, ang, CL lines) of the moves not linearised, own poses
     source = ""
     for k in range(len(bounds) - 1):
@@ -305,7 +307,7 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
             tail = data[spec.start_of(int(refined[tail_from - s])):spec.start_of(spec.rows[1])]
         context = spec.next_context
         _forward(wdiag, diag)
-        check_window(kept, machine, part, joints, figures)
+        check_window(kept, machine, part, joints, figures, scan_state)
         write(kept)
         figures["lines"] += kept.count(b"\n")
         lo, hi = spec.rows
@@ -382,19 +384,21 @@ def _forward(wdiag: Diagnostics, diag: Diagnostics) -> None:
             diag.forward(message)
 
 
-def check_window(text: bytes, machine, part, joints, figures: dict) -> None:
+def check_window(text: bytes, machine, part, joints, figures: dict, state) -> None:
     """``emit.check.check_program`` of a window's text (line numbers counted from the
-    program's start); the axis word ranges are merged into ``figures["ranges"]``."""
+    program's start), in the check's ``state`` (``check.ScanState``) the windows before
+    left (updated); the axis word ranges are merged into ``figures["ranges"]``."""
     from postproc.diagnostics import UserError
     from postproc.emit.check import check_program
 
     try:
-        got = check_program(text.decode("utf-8"), machine, part, joints)
+        got = check_program(text, machine, part, joints, state)  # (bytes: no decoded copy)
     except UserError as err:
         before = figures["lines"]
         if before and err.message.startswith("program line "):
             number, rest = err.message[len("program line "):].split(" ", 1)
             err.message = f"program line {int(number) + before} {rest}"
+            err.args = (err.message,)
         raise
     ranges = figures.setdefault("ranges", {})
     for letter, (low, high) in got.items():

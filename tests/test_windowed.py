@@ -344,3 +344,49 @@ def test_the_tools_sharing_one_length_are_told_of_the_whole_path(tmp_path):
     assert whole is not None and got == whole and windows >= 8
     _, _, told = whole_program(cl, "grob-g550")
     assert sum("2 tools (T3, T5) on grob-g550" in m for m in told) == 1
+
+
+def _tilt_passes(path: Path, off_deg: float) -> Path:
+    """Three passes that tilt the tool across the C axis, ``off_deg`` from it (near it,
+    the linearised moves are short: large inverse-time feeds on xyzac-trt)."""
+    import numpy as np
+
+    lines = ["SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
+    for rep in range(3):
+        for t in np.linspace(-1.0, 1.0, 41):
+            axis = np.array([np.sin(np.radians(20 * t)), np.sin(np.radians(off_deg)), 1.0])
+            axis /= np.linalg.norm(axis)
+            lines.append(f"GOTO/{10 * t + 50 * rep:.4f},{5 * rep:.4f},0.0000,"
+                         + ",".join(f"{c:.7f}" for c in axis))
+        lines.append(f"GOTO/{50 * rep + 20:.4f},0.0000,5.0000,0.0000000,0.3000000,0.9539392")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_window_that_starts_in_inverse_time_is_checked_as_inverse_time(tmp_path):
+    """The program check reads the feed mode from the program's words: a window whose
+    text starts inside a G93 stretch (LinuxCNC's inverse time on xyzac-trt) must read its
+    F words as inverse time, as the whole program's check does (a G93 F58000 is fine; as
+    mm/min it is over max_feed, and the windowed run was refused with that error)."""
+    cl = _tilt_passes(tmp_path / "inverse.cls", 0.03)
+    machine, whole, _ = whole_program(cl, "xyzac-trt")
+    assert whole is not None and "G93" in whole and "F58000" in whole
+    whole, got, windows = _windowed(cl, "xyzac-trt", 7, 4)
+    assert got == whole and windows > 5
+
+
+def test_a_window_s_check_error_is_the_whole_run_s(tmp_path):
+    """A program the check refuses (an inverse-time F over the controller's largest):
+    the windowed run refuses it at the same program line, block, word and CL line."""
+    cl = _tilt_passes(tmp_path / "too-fast.cls", 0.001)
+    machine, _ = load_setup("xyzac-trt", RunOptions())
+    errors = []
+    for run in (lambda: post_process_full(cl, machine, None, RunOptions(),
+                                          Diagnostics(quiet=True)),
+                lambda: _windowed_or_raise(cl, "xyzac-trt", 7, 4)):
+        try:
+            run()
+        except UserError as err:
+            errors.append((err.where, err.message.split(" [and")[0]))
+    assert len(errors) == 2 and errors[0] == errors[1]
+    assert errors[0][1].startswith("program line 60 col 50 ('N590 ")

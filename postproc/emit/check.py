@@ -305,12 +305,23 @@ def program_violations(text: str, machine) -> list[Violation]:
     return scan_program(text, machine)[0]
 
 
-def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[float, float]]]:
-    """``program_violations`` of ``text``, and the range (lowest, highest) of every axis
-    letter's words in the blocks outside tilted work planes (mm / degrees as written;
-    machine-coordinate retracts included), for the run summary."""
+@dataclass
+class ScanState:
+    """What the program's words carry from one piece of a program into the next (a
+    window of a long one, ``postproc/windowed.py``): whether the feed mode in force is
+    inverse time (G93 since the last G93 / G94 word)."""
+
+    inverse: bool = False
+
+
+def scan_program(text: str | bytes, machine, state: ScanState | None = None
+                 ) -> tuple[list[Violation], dict[str, tuple[float, float]]]:
+    """``program_violations`` of ``text`` (or its UTF-8 bytes), and the range (lowest,
+    highest) of every axis letter's words in the blocks outside tilted work planes (mm /
+    degrees as written; machine-coordinate retracts included), for the run summary.
+    ``state``: the text continues a program in that state (updated to the text's end)."""
     ctrl = machine.controller
-    data = text.encode("utf-8")
+    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     out: list[Violation] = []
 
     def line_of(pos: int) -> tuple[int, int]:
@@ -368,6 +379,7 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
             body[at:at + len(prefix)] = b"\x01" * len(prefix)
             at = body.find(prefix, at + len(prefix))
     words = scan_words(body)  # the bytearray itself (a copy would be the text again)
+    state = ScanState() if state is None else state
     if words is None:
         return out, {}
     starts, letters, values, row, digits = words
@@ -377,8 +389,10 @@ def scan_program(text: str, machine) -> tuple[list[Violation], dict[str, tuple[f
         mask = (letters == ord(axis.letter)) & outside & np.isfinite(values)
         if mask.any():
             ranges[axis.letter] = (float(values[mask].min()), float(values[mask].max()))
-    out.extend(_word_violations(machine, letters, values, row, np.ones(letters.size, bool),
-                                digits, plane))
+    found, state.inverse = _word_violations(machine, letters, values, row,
+                                            np.ones(letters.size, bool), digits, plane,
+                                            state.inverse)
+    out.extend(found)
     if any(v.col < 0 for v in out):  # columns of the reported words
         fixed = []
         for v in out:
@@ -631,7 +645,10 @@ def _read_numbers(b: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.nd
     return np.where(length > WIDTH, np.inf, value)
 
 
-def _word_violations(machine, letters, values, row, word, digits, plane) -> list[Violation]:
+def _word_violations(machine, letters, values, row, word, digits, plane,
+                     inverse_before: bool = False) -> tuple[list[Violation], bool]:
+    """The violations of the words, and whether inverse time is in force after them
+    (``inverse_before``: before them)."""
     ctrl = machine.controller
     out: list[Violation] = []
     char = {c: (letters == ord(c)) & word for c in "GFPSTHDNX"}
@@ -656,10 +673,14 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
     feed = char["F"] & ~dwell
     modal = np.flatnonzero(char["G"] & ((values == 93) | (values == 94)))  # G93 / G94 words
     inverse = np.zeros(letters.size, dtype=bool)
+    feeds = np.flatnonzero(feed)
     if modal.size:
-        feeds = np.flatnonzero(feed)
         before = np.searchsorted(modal, feeds, side="right") - 1
-        inverse[feeds] = (before >= 0) & (values[modal[np.maximum(before, 0)]] == 93)
+        inverse[feeds] = np.where(before >= 0, values[modal[np.maximum(before, 0)]] == 93,
+                                  inverse_before)
+    else:
+        inverse[feeds] = inverse_before
+    inverse_after = bool(values[modal[-1]] == 93) if modal.size else inverse_before
     top = max(ctrl.max_feed, ctrl.rapid_feed) * (1 + 1e-9) + 1.0
     inv_top = (ctrl.max_inverse_feed or MAX_INVERSE_FEED) * (1 + 1e-9) + 1e-3
     report(feed & ~inverse & ~((values > 0) & (values <= top)),
@@ -709,7 +730,7 @@ def _word_violations(machine, letters, values, row, word, digits, plane) -> list
         report(loose & ~((values >= -reach) & (values <= reach)),
                lambda i, a=axis: f"{a.letter}{_shown(values[i])} is beyond the machine's "
                f"reach +-{reach:g} mm")
-    return out
+    return out, inverse_after
 
 
 def _reach(machine) -> float:
@@ -735,14 +756,16 @@ def _shown(value: float) -> str:
     return text if len(text) <= 20 else text[:20] + "..."
 
 
-def check_program(text: str, machine, toolpath: Toolpath, joints=None
-                  ) -> dict[str, tuple[float, float]]:
-    """Raise ``UserError`` at the CL line of the first block of ``text`` outside the
-    profile's ranges (see ``program_violations``); else return the axis word ranges of
-    ``scan_program``."""
-    found, ranges = scan_program(text, machine)
+def check_program(text: str | bytes, machine, toolpath: Toolpath, joints=None,
+                  state: ScanState | None = None) -> dict[str, tuple[float, float]]:
+    """Raise ``UserError`` at the CL line of the first block of ``text`` (or its UTF-8
+    bytes) outside the profile's ranges (see ``program_violations``); else return the
+    axis word ranges of ``scan_program``. ``state``: see ``scan_program``."""
+    found, ranges = scan_program(text, machine, state)
     if not found:
         return ranges
+    if not isinstance(text, str):
+        text = bytes(text).decode("utf-8")
     first = found[0]
     lines = text.split("\n")
     block = lines[first.line - 1].strip() if first.line <= len(lines) else ""
