@@ -175,3 +175,21 @@ def test_the_ahead_of_time_compile_covers_the_marks_kernel(monkeypatch):
     monkeypatch.setattr(check, "SCAN_JIT_MIN_BYTES", 0)
     check.program_marks(b"N10 G1 X1 CC X1\n", (check._HH_KEYS, check._PLANE_OPEN_KEYS))
     assert list(find_marks.signatures) == before and len(before) == 1
+
+
+def test_a_piece_of_a_program_is_checked_in_the_state_the_pieces_before_left():
+    """``ScanState``: the feed mode (G93 / G94) carries from one piece of a program into
+    the next, as it does within one text (and a tilted plane in a piece does not
+    disturb it)."""
+    machine = load_machine("generic-3axis")
+    top = machine.controller.max_feed
+    first = f"G68.2 X0 Y0 Z0 I0 J0 K0\nG69\nG93 G1 X1 F{top * 5:g}\n"
+    second = f"G1 X2 F{top * 5:g}\nG94\nG1 X3 F{top * 5:g}\n"
+    whole, _ = check.scan_program(first + second, machine)
+    assert [v.line for v in whole] == [6]  # the G94 move only
+    state = check.ScanState()
+    assert check.scan_program(first, machine, state)[0] == [] and state.inverse
+    found, _ = check.scan_program(second, machine, state)
+    assert [v.line for v in found] == [3] and not state.inverse
+    alone, _ = check.scan_program(second, machine)  # without the state: read as mm/min
+    assert [v.line for v in alone] == [1, 3]

@@ -320,6 +320,7 @@ def scan_program(text: str | bytes, machine, state: ScanState | None = None
     highest) of every axis letter's words in the blocks outside tilted work planes (mm /
     degrees as written; machine-coordinate retracts included), for the run summary.
     ``state``: the text continues a program in that state (updated to the text's end)."""
+    carry = ScanState() if state is None else state
     ctrl = machine.controller
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     out: list[Violation] = []
@@ -379,7 +380,6 @@ def scan_program(text: str | bytes, machine, state: ScanState | None = None
             body[at:at + len(prefix)] = b"\x01" * len(prefix)
             at = body.find(prefix, at + len(prefix))
     words = scan_words(body)  # the bytearray itself (a copy would be the text again)
-    state = ScanState() if state is None else state
     if words is None:
         return out, {}
     starts, letters, values, row, digits = words
@@ -389,9 +389,9 @@ def scan_program(text: str | bytes, machine, state: ScanState | None = None
         mask = (letters == ord(axis.letter)) & outside & np.isfinite(values)
         if mask.any():
             ranges[axis.letter] = (float(values[mask].min()), float(values[mask].max()))
-    found, state.inverse = _word_violations(machine, letters, values, row,
+    found, carry.inverse = _word_violations(machine, letters, values, row,
                                             np.ones(letters.size, bool), digits, plane,
-                                            state.inverse)
+                                            carry.inverse)
     out.extend(found)
     if any(v.col < 0 for v in out):  # columns of the reported words
         fixed = []
