@@ -205,6 +205,19 @@ def test_toml_syntax_error_has_line(tmp_path):
     assert err.where.line == 3 and "invalid TOML" in err.message
 
 
+def test_a_toml_error_at_the_end_of_the_file_is_located_there():
+    """tomllib says "at end of document" (no line, no column) for a quote never closed;
+    the error still names a line and column: the file's last."""
+    from postproc.machine.loader import parse_machine
+
+    text = "'# a comment turned into a quoted key\n[controller]\ndialect = \"fanuc\"\n"
+    with pytest.raises(UserError) as err:
+        parse_machine(text, "m.toml")
+    where = err.value.where
+    assert (where.line, where.col) == (3, 18) and "invalid TOML" in err.value.message
+    assert "at the end of the file" in err.value.message
+
+
 def test_unknown_name_is_a_user_error():
     with pytest.raises(UserError) as err:
         load_machine("no-such-machine")

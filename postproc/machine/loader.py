@@ -62,14 +62,25 @@ def decode_text(data: bytes, source: str, what: str) -> str:
             "Windows code page); save it as UTF-8", Location(source, line, col)) from None
 
 
+def toml_error(text: str, err: Exception) -> tuple[str, int, int]:
+    """tomllib's error on ``text``: (message without its position, line, column). An
+    error "at end of document" (a quote never closed) is placed at the file's end."""
+    message = str(err)
+    found = re.search(r"\(at line (\d+), column (\d+)\)", message)
+    line, col = (int(found.group(1)), int(found.group(2))) if found else (0, 0)
+    message = re.sub(r"\s*\(at line \d+, column \d+\)", "", message)
+    if not found and "(at end of document)" in message:
+        lines = text.rstrip("\n").split("\n")
+        line, col = len(lines), len(lines[-1]) + 1
+        message = message.replace("(at end of document)", "at the end of the file")
+    return message, line, col
+
+
 def parse_machine(text: str, source: str) -> Machine:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        message = str(err)
-        found = re.search(r"\(at line (\d+), column (\d+)\)", message)
-        line, col = (int(found.group(1)), int(found.group(2))) if found else (0, 0)
-        message = re.sub(r"\s*\(at line \d+, column \d+\)", "", message)
+        message, line, col = toml_error(text, err)
         raise UserError(f"invalid TOML: {message}", _where(text, source, line, col)) from None
     try:
         return Machine.model_validate(data)

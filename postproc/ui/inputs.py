@@ -4,7 +4,6 @@ for bad input (the server keeps serving; the page shows the message at its step)
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,15 +29,13 @@ def machine_profile_errors(text: str, source: str) -> list[FieldError]:
     """Every problem of a TOML machine profile, each against its field (empty: valid)."""
     from pydantic import ValidationError
 
-    from postproc.machine.loader import _dotted, _field_line, parse_machine
+    from postproc.machine.loader import _dotted, _field_line, parse_machine, toml_error
     from postproc.machine.model import Machine
 
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        found = re.search(r"\(at line (\d+), column (\d+)\)", str(err))
-        line = int(found.group(1)) if found else 0
-        message = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
+        message, line, _ = toml_error(text, err)
         return [FieldError("(TOML syntax)", f"invalid TOML: {message}", line)]
     try:
         Machine.model_validate(data)
