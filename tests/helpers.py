@@ -13,6 +13,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "samples"
 CORPUS = REPO.parent / "shared" / "corpus" / "cl"
+BUNDLED = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))  # the bundled machines
 
 
 def corpus_files() -> list[Path]:

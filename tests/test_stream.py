@@ -14,7 +14,7 @@ from postproc.pipeline import RunOptions, load_setup, post_stream
 from postproc.windowed import WindowMismatch
 
 from helpers import (
-    REPO,
+    BUNDLED,
     SAMPLES,
     drilled_plate,
     every_corpus_file,
@@ -22,8 +22,6 @@ from helpers import (
     run_cli,
     whole_program,
 )
-
-MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
 
 
 def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
@@ -58,7 +56,7 @@ def _streamed(path: Path, machine_name: str, window: int, piece_bytes: int,
     return whole, b"".join(out).decode("utf-8"), result.figures["windows"]
 
 
-@pytest.mark.parametrize("machine", MACHINES)
+@pytest.mark.parametrize("machine", BUNDLED)
 @pytest.mark.parametrize("sample", sorted(p.name for p in SAMPLES.glob("*.cls")))
 def test_samples_streamed_equal_the_whole_run(sample, machine):
     whole, got, _ = _streamed(SAMPLES / sample, machine, 5, 300)

@@ -14,8 +14,8 @@ from postproc.pipeline import RunOptions, load_setup, post_process_full, with_de
 from postproc.windowed import WindowMismatch, windowed_program
 
 from helpers import (
+    BUNDLED,
     CORPUS,
-    REPO,
     SAMPLES,
     drilled_plate,
     every_corpus_file,
@@ -23,8 +23,6 @@ from helpers import (
     run_cli,
     whole_program,
 )
-
-MACHINES = sorted(p.stem for p in (REPO / "machines").glob("*.toml"))
 
 
 def _windowed(path: Path, machine_name: str, window: int, margin: int):
@@ -50,7 +48,7 @@ def _windowed(path: Path, machine_name: str, window: int, margin: int):
     return whole, b"".join(pieces).decode("utf-8"), figures["windows"]
 
 
-@pytest.mark.parametrize("machine", MACHINES)
+@pytest.mark.parametrize("machine", BUNDLED)
 @pytest.mark.parametrize("sample", sorted(p.name for p in SAMPLES.glob("*.cls")))
 @pytest.mark.parametrize("window,margin", [(3, 3), (5, 16), (40, 3)])
 def test_samples_in_windows_equal_the_whole_run(sample, machine, window, margin):
@@ -193,20 +191,9 @@ def test_counted_warnings_and_notes_are_the_whole_run_s(tmp_path):
     """A warning or note that counts (feed moves slowed, points added, arcs written as
     circles) is told once over the whole path in windows: not once per window, and the
     overlaps not counted twice."""
-    import numpy as np
-
-    lines = ["SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
-    for rep in range(3):  # three passes that tilt the tool across the C axis
-        for t in np.linspace(-1.0, 1.0, 41):
-            axis = np.array([np.sin(np.radians(20 * t)), np.sin(np.radians(1.0)), 1.0])
-            axis /= np.linalg.norm(axis)
-            lines.append(f"GOTO/{10 * t + 50 * rep:.4f},{5 * rep:.4f},0.0000,"
-                         + ",".join(f"{c:.7f}" for c in axis))
-        lines.append(f"GOTO/{50 * rep + 20:.4f},0.0000,5.0000,0.0000000,0.3000000,0.9539392")
-    lines += ["GOTO/160,0,5,0,0,1", "CIRCLE/170,0,5,0,0,1,10", "GOTO/180,0,5,0,0,1"]
-    lines += [f"GOTO/{180 + 2 * x},0,5,0,0,1" for x in range(1, 9)]
-    cl = tmp_path / "passes.cls"
-    cl.write_text("\n".join(lines) + "\n")
+    arc = ["GOTO/160,0,5,0,0,1", "CIRCLE/170,0,5,0,0,1,10", "GOTO/180,0,5,0,0,1"]
+    cl = _tilt_passes(tmp_path / "passes.cls", 1.0,
+                      arc + [f"GOTO/{180 + 2 * x},0,5,0,0,1" for x in range(1, 9)])
     whole, got, windows = _windowed(cl, "xyzac-trt", 7, 4)  # asserts the messages
     assert whole is not None and got == whole and windows > 5
     _, _, told = whole_program(cl, "xyzac-trt")
@@ -346,9 +333,10 @@ def test_the_tools_sharing_one_length_are_told_of_the_whole_path(tmp_path):
     assert sum("2 tools (T3, T5) on grob-g550" in m for m in told) == 1
 
 
-def _tilt_passes(path: Path, off_deg: float) -> Path:
+def _tilt_passes(path: Path, off_deg: float, after: list[str] | None = None) -> Path:
     """Three passes that tilt the tool across the C axis, ``off_deg`` from it (near it,
-    the linearised moves are short: large inverse-time feeds on xyzac-trt)."""
+    the linearised moves are short: large inverse-time feeds on xyzac-trt), then the
+    statements ``after``."""
     import numpy as np
 
     lines = ["SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
@@ -359,7 +347,7 @@ def _tilt_passes(path: Path, off_deg: float) -> Path:
             lines.append(f"GOTO/{10 * t + 50 * rep:.4f},{5 * rep:.4f},0.0000,"
                          + ",".join(f"{c:.7f}" for c in axis))
         lines.append(f"GOTO/{50 * rep + 20:.4f},0.0000,5.0000,0.0000000,0.3000000,0.9539392")
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines + (after or [])) + "\n")
     return path
 
 

@@ -48,8 +48,7 @@ WORSE_SLACK_UM = 0.01  # compensation "not improving": after > before + this (um
 MAX_CYCLE_LENGTH = 1e4  # mm: depth, clearance, retract, peck of a drilling cycle
 MAX_INVERSE_FEED = 1e6  # 1/min: largest G93 F when the profile gives none
 _CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")  # C0 controls and DEL, TAB allowed
-_PROGRAM_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")  # the same, line ends allowed
-# the bytes of a program that are not control characters (TAB and LF allowed)
+# the bytes of a program that are not control characters (C0 and DEL; TAB and LF allowed)
 _NOT_CONTROL = bytes(c for c in range(256) if not (c < 32 and c not in (9, 10) or c == 127))
 
 
@@ -359,11 +358,11 @@ def scan_program(text: str | bytes, machine, state: ScanState | None = None
     opens = np.searchsorted(newlines, open_at)
     closes = np.searchsorted(newlines, close_at)
     if opens.size:  # lines inside a tilted work plane: X Y Z are in the plane's frame
-        state = np.zeros(lines_total + 1, dtype=np.int64)
-        np.add.at(state, opens, 1)
+        depth = np.zeros(lines_total + 1, dtype=np.int64)
+        np.add.at(depth, opens, 1)
         both = np.isin(closes, opens)
-        np.add.at(state, closes, np.where(both, -2, -1))
-        plane = np.cumsum(state)[:lines_total] > 0
+        np.add.at(depth, closes, np.where(both, -2, -1))
+        plane = np.cumsum(depth)[:lines_total] > 0
     body = bytearray(body)
     skip = _HH_SKIP if heidenhain else _ISO_SKIP
     for first, last in _lines_with(body, newlines, skip_at):
@@ -672,15 +671,11 @@ def _word_violations(machine, letters, values, row, word, digits, plane,
     # feeds: G94 mm/min up to the rapid or the largest feed; G93 inverse time
     feed = char["F"] & ~dwell
     modal = np.flatnonzero(char["G"] & ((values == 93) | (values == 94)))  # G93 / G94 words
+    modes = np.concatenate([[inverse_before], values[modal] == 93])  # in force from each
     inverse = np.zeros(letters.size, dtype=bool)
     feeds = np.flatnonzero(feed)
-    if modal.size:
-        before = np.searchsorted(modal, feeds, side="right") - 1
-        inverse[feeds] = np.where(before >= 0, values[modal[np.maximum(before, 0)]] == 93,
-                                  inverse_before)
-    else:
-        inverse[feeds] = inverse_before
-    inverse_after = bool(values[modal[-1]] == 93) if modal.size else inverse_before
+    inverse[feeds] = modes[np.searchsorted(modal, feeds, side="right")]
+    inverse_after = bool(modes[-1])
     top = max(ctrl.max_feed, ctrl.rapid_feed) * (1 + 1e-9) + 1.0
     inv_top = (ctrl.max_inverse_feed or MAX_INVERSE_FEED) * (1 + 1e-9) + 1e-3
     report(feed & ~inverse & ~((values > 0) & (values <= top)),
