@@ -74,7 +74,9 @@ def goto_numbers_csv(cl: Path, csv: Path) -> int:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=1_000_000)
-    ap.add_argument("--machine", default="xyzac-trt")
+    # hermle-c42, the machine: on xyzac-trt the program check refuses this path
+    # (an inverse-time F over 1e6 1/min at a short move near the C axis; docs/performance.md)
+    ap.add_argument("--machine", default="hermle-c42")
     ap.add_argument("--errors", action="store_true", help="compensate with a synthetic map")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--window-poses", type=int, default=None,

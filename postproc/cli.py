@@ -89,8 +89,9 @@ def run(
     diag = Diagnostics(quiet=quiet)
     options = streamed_options(cl_file, options, error_map, output)
     if options.window and output is not None and streamable(options, error_map):
-        result = stream_to_file(cl_file, mach, error_map, options, diag, output,
-                                follow_symlinks=follow_symlinks)
+        with progress.pose_bar(progress.wanted(quiet), diag) as bar:
+            result = stream_to_file(cl_file, mach, error_map, options, diag, output,
+                                    follow_symlinks=follow_symlinks, progress=bar)
     else:
         with progress.stage_bar(progress.wanted(quiet)) as on_stage:
             result = post_process_full(cl_file, mach, error_map, options, diag,

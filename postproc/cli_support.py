@@ -131,10 +131,11 @@ def streamed_options(cl_file: Path, options, error_map, output: Path | None):
 
 
 def stream_to_file(cl_file: Path, machine, error_map, options, diag, output: Path, *,
-                   inputs: tuple[Path, ...] | None = None, follow_symlinks: bool = False):
+                   inputs: tuple[Path, ...] | None = None, follow_symlinks: bool = False,
+                   progress=None):
     """The program of ``cl_file`` streamed into ``output`` (atomically, ``pipeline.
     post_stream``), or posted whole (with a note) where windows cannot give it; the
-    RunResult."""
+    RunResult. ``progress``: ``progress.pose_bar``'s, or None."""
     from dataclasses import replace
 
     from postproc.diagnostics import Diagnostics
@@ -142,15 +143,19 @@ def stream_to_file(cl_file: Path, machine, error_map, options, diag, output: Pat
     from postproc.windowed import WindowMismatch
 
     inputs = (Path(cl_file),) if inputs is None else inputs
+    since = len(diag.messages)
     with atomic_output(output, inputs=inputs, follow_symlinks=follow_symlinks) as handle:
         try:
-            return post_stream(Path(cl_file), machine, options, diag, handle.write, error_map)
+            return post_stream(Path(cl_file), machine, options, diag, handle.write, error_map,
+                               progress)
         except WindowMismatch as err:
             diag.note(f"--window-poses: the path is posted whole ({err})")
             handle.seek(0)
             handle.truncate()
+            whole = Diagnostics(quiet=True)
             result = post_process_full(Path(cl_file), machine, error_map,
-                                       replace(options, window=None), Diagnostics(quiet=True))
+                                       replace(options, window=None), whole)
+            diag.forward_untold(whole.messages, since)  # (the windows told some of them)
             handle.write(result.program.encode("utf-8"))
             return result
 

@@ -82,6 +82,30 @@ class Diagnostics:
         if not self.quiet:
             print(text, file=self.stream or sys.stderr)
 
+    def forward_untold(self, messages: list[str], since: int = 0) -> None:
+        """Tell ``messages`` (another run's of the same input, in order) but for as many
+        of each as this one told from its ``since``-th message on: what a run that went
+        whole after part of it was told adds, none twice."""
+        from collections import Counter
+
+        told = Counter(self.messages[since:])
+        for text in messages:
+            if told[text]:
+                told[text] -= 1
+            else:
+                self.forward(text)
+
+    def buffer(self) -> Diagnostics:
+        """A quiet Diagnostics for an attempt whose messages are told only if it succeeds
+        (:meth:`take`); its ``warn_once`` keys start as a copy of this one's."""
+        return Diagnostics(quiet=True, _once=dict(self._once))
+
+    def take(self, buffer: Diagnostics) -> None:
+        """Tell what a :meth:`buffer` collected, and keep its ``warn_once`` keys."""
+        for text in buffer.messages:
+            self.forward(text)
+        self._once.update(buffer._once)
+
     def child(self) -> Diagnostics:
         """A quiet Diagnostics for a part of this run (a window of a long program): its
         ``warn_once`` keys are this one's, so a warning told once is not told again."""

@@ -9,8 +9,8 @@ use); batch workers set 1 through ``set_threads`` (the pool has the cores).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterable, Iterator
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -21,6 +21,7 @@ MIN_ROWS_PER_THREAD = 65_536  # below this, a thread costs more than it saves
 MAX_ROWS_PER_PIECE = 131_072  # longer problems go in pieces of this (bounded temporaries)
 _POOLS: dict[str, tuple[int, ThreadPoolExecutor]] = {}  # name -> (pid, pool)
 _THREADS: int | None = None
+T = TypeVar("T")
 
 
 def thread_pool(name: str, workers: int) -> ThreadPoolExecutor:
@@ -74,3 +75,50 @@ def map_rows(fn: Callable[[np.ndarray], tuple[np.ndarray, ...]], rows: np.ndarra
     else:
         parts = list(thread_pool("rows", max(2, threads())).map(fn, split))
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+
+
+def ahead(items: Iterable[T], depth: int = 1) -> Iterator[T]:
+    """``items`` made in a thread, up to ``depth`` ahead of the one the caller holds: the
+    next is made while the caller works on this one (stages that release the GIL, numpy
+    and the compiled kernels, then overlap). Made one at a time, in order, by the same
+    code as without the thread. The producer's exception is raised where its item would
+    have come. A caller that stops early (an exception, a break) waits for the item being
+    made, and no more is made. With one thread (``threads() == 1``: a batch worker) or
+    ``POSTPROC_AHEAD=0``: ``items`` as they are, in the caller's thread."""
+    if threads() < 2 or os.environ.get("POSTPROC_AHEAD", "1") == "0":
+        yield from items
+        return
+    import queue
+    import threading
+
+    slots = threading.Semaphore(depth + 1)  # items alive: being made, waiting, held
+    made: queue.SimpleQueue = queue.SimpleQueue()
+    stop = threading.Event()
+    end = object()
+
+    def produce() -> None:
+        try:
+            source = iter(items)
+            while True:
+                slots.acquire()
+                if stop.is_set():
+                    return
+                made.put((next(source, end), None))
+        except BaseException as err:  # (raised in the caller's thread)
+            made.put((end, err))
+
+    worker = threading.Thread(target=produce, name="postproc-ahead", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item, err = made.get()
+            if item is end:
+                if err is not None:
+                    raise err
+                return
+            yield item
+            slots.release()  # the caller is done with it
+    finally:
+        stop.set()
+        slots.release()  # a producer waiting for a slot sees the stop
+        worker.join()

@@ -171,13 +171,15 @@ def _windowed(machine, toolpath, error_map, options: RunOptions, diag: Diagnosti
     if why is None:
         pieces: list[bytes] = []
         meta = dict(tool_lengths=lengths, **_spindle_meta(options))
+        told = diag.buffer()  # told once the windows are done (else the whole run's)
         try:
-            figures = windowed_program(machine, toolpath, diag=diag, tool_length=length,
+            figures = windowed_program(machine, toolpath, diag=told, tool_length=length,
                                        meta=meta, write=pieces.append, window=options.window,
                                        error_map=error_map)
         except WindowMismatch as err:
             why = str(err)
         else:
+            diag.take(told)
             return b"".join(pieces).decode("utf-8"), figures
     diag.note(f"--window-poses: the path is posted whole ({why})")
     return None
@@ -200,11 +202,12 @@ def _windowed_result(machine, program: str, toolpath, figures: dict, seconds: di
 
 
 def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
-                write: Callable[[bytes], None], error_map=None) -> RunResult:
+                write: Callable[[bytes], None], error_map=None, progress=None) -> RunResult:
     """Post ``cl_path`` window by window without its toolpath whole (``postproc/
     stream.py``: two passes over the file), passing the program to ``write``. Raises
     ``windowed.WindowMismatch`` where the run must go whole (the caller drops what was
-    written, and runs ``post_process_full``). ``error_map``: compensated with newton."""
+    written, and runs ``post_process_full``). ``error_map``: compensated with newton;
+    ``progress``: ``progress.pose_bar``'s, or None."""
     from postproc import windowed
     from postproc.emit.tooltable import known_tool_lengths, program_tool_length, read_tool_table
     from postproc.stream import stream_program
@@ -220,7 +223,7 @@ def post_stream(cl_path: Path, machine, options: RunOptions, diag: Diagnostics,
         Path(cl_path), machine, read_options=_read_options(options), diag=diag, tool=options.tool,
         tool_lengths=tool_lengths, meta=_spindle_meta(options), write=write,
         window=options.window or windowed.WINDOW_POSES, margin=windowed.MARGIN,
-        error_map=error_map)
+        error_map=error_map, progress=progress)
     seconds = {"stream": time.perf_counter() - started[0]}
     cpu = {"stream": time.process_time() - started[1]}
     return _windowed_result(machine, None, skeleton, figures, seconds, cpu)

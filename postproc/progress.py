@@ -9,7 +9,16 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-DELAY_S = 2.0
+
+def _delay() -> float:
+    """Seconds of work before a bar is drawn: 2, or ``POSTPROC_PROGRESS_DELAY``."""
+    try:
+        return float(os.environ.get("POSTPROC_PROGRESS_DELAY", "2"))
+    except ValueError:
+        return 2.0
+
+
+DELAY_S = _delay()
 
 
 def wanted(quiet: bool) -> bool:
@@ -59,6 +68,70 @@ def stage_bar(enabled: bool, poses_hint: str = "") -> Iterator:
     try:
         yield on_stage
     finally:
+        bar.close()
+
+
+class PoseProgress:
+    """What a streamed run tells its bar: the poses its first pass has read, then the
+    poses its windows have written of all."""
+
+    def __init__(self, bar) -> None:
+        self.bar = bar
+        self.writing = False
+
+    def read(self, poses: int) -> None:
+        self.bar.update(poses - self.bar.n)
+
+    def wrote(self, poses: int, total: int) -> None:
+        if not self.writing:  # the second pass: a bar with an end and a time left
+            self.writing = True
+            self.bar.set_description_str("postproc: writing", refresh=False)
+            self.bar.reset(total=total)
+        self.bar.update(poses - self.bar.n)
+
+
+class _Above:
+    """A text stream whose lines are printed above the bar (a warning in the middle of
+    a run does not break it)."""
+
+    def __init__(self, bar) -> None:
+        self.bar = bar
+        self.line = ""
+
+    def write(self, text: str) -> int:
+        self.line += text
+        while "\n" in self.line:
+            head, self.line = self.line.split("\n", 1)
+            self.bar.write(head, file=sys.stderr)
+        return len(text)
+
+    def flush(self) -> None:
+        if self.line:
+            self.bar.write(self.line, file=sys.stderr)
+            self.line = ""
+
+
+@contextmanager
+def pose_bar(enabled: bool, diag=None) -> Iterator:
+    """A bar over a streamed run's poses (:class:`PoseProgress`; None when disabled): the
+    poses read, with their rate, then the poses written of all, with the time left.
+    ``diag`` (a ``Diagnostics``) prints its messages above the bar meanwhile."""
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(unit="pose", unit_scale=True, delay=DELAY_S, file=sys.stderr, leave=False,
+               desc="postproc: reading", **_shape())
+    before = None if diag is None else diag.stream
+    if diag is not None:
+        diag.stream = _Above(bar)
+    try:
+        yield PoseProgress(bar)
+    finally:
+        if diag is not None:
+            diag.stream.flush()
+            diag.stream = before
         bar.close()
 
 

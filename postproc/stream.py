@@ -44,10 +44,12 @@ class PathFacts:
 KEEP_BYTES = 256 << 20  # the first pass keeps the pieces up to this many bytes of arrays
 
 
-def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
+def first_pass(pieces, machine, keep: list | None = None,
+               read: Callable[[int], None] | None = None) -> PathFacts:
     """:class:`PathFacts` of the toolpath ``pieces`` (``toolpath_pieces``); ``keep``: a
     list the pieces are put into while their arrays take at most KEEP_BYTES (emptied
-    and set to None-like ``[None]`` beyond: the second pass reads the file again)."""
+    and set to None-like ``[None]`` beyond: the second pass reads the file again);
+    ``read(poses)``: told the poses read so far after each piece (progress)."""
     from postproc.emit.verify import safe_envelope
     from postproc.kinematics.inverse import rotary_geometry, rotary_solutions
     from postproc.windowed import plain_moves, unbridged, without_events_and_arcs
@@ -93,6 +95,8 @@ def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
         before = (piece.positions[-1].copy(), piece.axes[-1].copy(), int(piece.kinds[-1]),
                   int(piece.lines[-1]), float(piece.feeds[-1]))
         n += m
+        if read is not None:
+            read(n)
     flags = np.concatenate(plain) if plain else np.zeros(0, bool)
     sing = np.concatenate(singular) if singular else None
     if sing is not None:
@@ -171,12 +175,15 @@ class _Buffer:
 def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics,
                    tool: int | None, tool_lengths: Callable, meta: dict,
                    write: Callable[[bytes], None], window: int, margin: int,
-                   piece_bytes: int | None = None, error_map=None) -> tuple[Toolpath, dict]:
+                   piece_bytes: int | None = None, error_map=None,
+                   progress=None) -> tuple[Toolpath, dict]:
     """Post the CL file ``path`` window by window (the two passes of the module doc),
     passing the program's text to ``write``. ``tool_lengths(skeleton) -> (lengths,
     length)``: the pipeline's tool lengths of the path; ``meta``: the joints' meta of the
-    pipeline (``tool_lengths`` is set here). Returns the skeleton toolpath (every event)
-    and the figures of ``windowed.run_windows`` (with ``n``, the CL points)."""
+    pipeline (``tool_lengths`` is set here); ``progress``: told the poses read
+    (``read(poses)``) and written (``wrote(poses, total)``), or None. Returns the
+    skeleton toolpath (every event) and the figures of ``windowed.run_windows`` (with
+    ``n``, the CL points)."""
     from postproc.emit.check import check_toolpath
     from postproc.emit.verify import Envelope, _tool_radius
     from postproc.parse.pieces import toolpath_pieces
@@ -186,7 +193,7 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     extra = {} if piece_bytes is None else {"piece_bytes": piece_bytes}
     kept: list = []
     facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra), machine,
-                       kept)
+                       kept, None if progress is None else progress.read)
     skeleton = with_default_tool(facts.skeleton, tool)
     check_toolpath(skeleton, machine)
     lengths, length = tool_lengths(skeleton)
@@ -200,8 +207,9 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     if kept == [None]:  # too many to keep: read again (the first pass told its messages)
         kept = toolpath_pieces(path, diag=Diagnostics(quiet=True), **read_options, **extra)
     buffer = _Buffer(kept, skeleton, facts.n)
+    done = None if progress is None else (lambda poses: progress.wrote(poses, facts.n))
     figures = run_windows(machine, facts.n, cuts, envelope, buffer.get, diag=diag,
                           tool_length=length, meta=meta, write=write, margin=margin,
-                          error_map=error_map)
+                          error_map=error_map, done=done)
     figures["n"] = facts.n
     return skeleton, figures

@@ -23,7 +23,7 @@ and without a map), ``tests/test_stream.py`` and the 1 M and 10 M benchmark prog
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -73,16 +73,33 @@ def plain_moves(machine, kinds: np.ndarray, positions: np.ndarray, axes: np.ndar
         positions = np.vstack([before[0][None, :], positions])
         axes = np.vstack([before[1][None, :], axes])
     pos, ax = positions, axes
-    moved = np.any(pos[1:] != pos[:-1], axis=1) | np.any(ax[1:] != ax[:-1], axis=1)
+    lin_step, rot_step = output_steps(machine)
+    moved = ((np.abs(pos[1:] - pos[:-1]).max(axis=1, initial=0.0) >= 2.0 * lin_step)
+             | (np.abs(ax[1:] - ax[:-1]).max(axis=1, initial=0.0) >= 2.0 * rot_step))
     same = np.all(ax[1:] == ax[:-1], axis=1)
     if before is None:  # the first pose: no move of zero length, no stretch before
         moved, same = np.concatenate([[True], moved]), np.concatenate([[False], same])
-    plain &= moved  # a move of zero length has no row of its own
+    plain &= moved  # a move below the words' last digit may have no row of its own
     if any(a.rotary for a in machine.axes) and machine.controller.work_plane:
         # no seam inside an indexed stretch (a tilted work plane may be open there)
         upright = np.all(ax[len(ax) - n:] == (0.0, 0.0, 1.0), axis=1)
         plain &= ~same | upright
     return plain
+
+
+def output_steps(machine) -> tuple[float, float]:
+    """(mm, rad): the last digit of the program's coarsest linear and rotary words. A CL
+    move whose tip moves less than two of the first in every coordinate and whose tool
+    axis turns less than two of the second in every component may round to the block
+    before it, which the modal writer then leaves out: no seam there."""
+    from postproc.emit.setup import resolve_setup
+
+    rotary = tuple(bool(a.rotary) for a in machine.axes)
+    setup = resolve_setup(machine, tuple(machine.letters), rotary)
+    lin = [d for d, r in zip(setup.decimals, rotary, strict=True) if not r]
+    rot = [d for d, r in zip(setup.decimals, rotary, strict=True) if r]
+    return (10.0 ** -min(lin, default=6),
+            float(np.radians(10.0 ** -min(rot, default=6))))
 
 
 def without_events_and_arcs(plain: np.ndarray, events, arcs, offset: int = 0) -> np.ndarray:
@@ -223,9 +240,11 @@ def note_path(machine, diag: Diagnostics, toolpath, tool_length: float,
 
 def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
                 diag: Diagnostics, tool_length: float, meta: dict,
-                write: Callable[[bytes], None], margin: int, error_map=None) -> dict:
+                write: Callable[[bytes], None], margin: int, error_map=None,
+                done: Callable[[int], None] | None = None) -> dict:
     """The windows of a path of ``n`` poses cut at ``cuts`` (:func:`seams`), each
-    toolpath ``get(s, e)`` (poses s..e-1, asked for in order), written to ``write``.
+    toolpath ``get(s, e)`` (poses s..e-1, asked for in order), written to ``write``;
+    ``done(poses)`` is told the CL poses written so far after each window (progress).
     Returns ``lines``, ``poses`` (refined), ``low``/``high`` (k,) joint ranges,
     ``ranges`` (the program check's axis word ranges), ``cycle`` (cutting minutes,
     rapid minutes, cutting mm), ``windows`` and ``report`` (the compensation's against
@@ -235,7 +254,7 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
     from postproc.emit.check import program_size
 
     args = (machine, n, cuts, envelope, get, diag, tool_length, meta, write, margin,
-            error_map)
+            error_map, done)
     with ExitStack() as sizes:  # numba or numpy: by the run's size, not a window's
         sizes.enter_context(program_size(n * BYTES_PER_POSE))
         if error_map is not None:
@@ -247,17 +266,17 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
 
 def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
                  diag: Diagnostics, tool_length: float, meta: dict,
-                 write: Callable[[bytes], None], margin: int, error_map) -> dict:
+                 write: Callable[[bytes], None], margin: int, error_map,
+                 done: Callable[[int], None] | None) -> dict:
     from postproc.emit.check import ScanState
     from postproc.emit.notes import EmitCounts, tell
     from postproc.emit.program import program_pieces
-    from postproc.kinematics import linearize, solve_joints
     from postproc.kinematics.linearize import note_added, warn_unlinearised
+    from postproc.parallel import ahead
     from postproc.summary import cycle_bottom_joints, cycle_minutes
 
     rapid_feed = float(machine.controller.rapid_feed)
     bounds = [0, *cuts, n]
-    prev = None
     context, ordinal = None, 0
     tail: bytes = b""  # the previous window's text from its overlap's third pose
     tail_from = -1  # ... the whole path's pose that text starts at
@@ -267,31 +286,16 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
     counts = EmitCounts()  # the emitter's notes, over the windows' own poses
     scan_state = ScanState()  # the feed mode the program check carries across windows
     stuck: list = []  # (tip, ang, CL lines) of the moves not linearised, own poses
-    source = ""
-    for k in range(len(bounds) - 1):
-        a, b = bounds[k], bounds[k + 1]
-        s = max(0, a - margin)
-        e = min(n, b + margin + 1) if b < n else n
-        part = get(s, e)
+    source = first_part = ""
+    solved = _solved_windows(machine, n, bounds, get, diag, tool_length, meta, margin,
+                             error_map, reports, stuck)
+    # each window is solved in a thread while the one before is written (the stages
+    # release the GIL in numpy and in the compiled kernels); the same steps in the same
+    # order on each side, so the same bytes and messages
+    for k, (b, s, part, joints, refined, own, wdiag) in enumerate(ahead(solved)):
         source = part.source
         if k == 0:
             first_part = _first_line(part)
-        wdiag = diag.child()
-        joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
-        part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
-        refined = joints.meta.pop("refined_index")
-        own = (int(refined[a - s]), int(refined[b - s]) if b < n else len(part))
-        bad, tip, ang, lines = joints.meta.pop("unlinearised")
-        mine = (bad >= own[0]) & (bad < own[1])
-        stuck.append((tip[mine], ang[mine], lines[mine]))
-        if b < n:  # the next window unwraps from the pose before its overlap
-            prev = _unwrapped(machine, joints)[refined[b - margin - 1 - s]].copy()
-        for key in ("solved_rows", "unwrapped"):
-            joints.meta.pop(key, None)
-        joints.meta.update(meta)
-        if error_map is not None:
-            joints = _compensated(machine, error_map, part, joints, wdiag, reports, refined,
-                                  a - s, b - s if b < n else None)
         spec = Window(envelope, first=k == 0, last=b == n, rows=own, ordinal=ordinal,
                       context=context)
         data = b"".join(program_pieces(machine, part, joints, diag=wdiag, window=spec))
@@ -309,6 +313,8 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         _forward(wdiag, diag)
         check_window(kept, machine, part, joints, figures, scan_state)
         write(kept)
+        if done is not None:
+            done(b)
         figures["lines"] += kept.count(b"\n")
         lo, hi = spec.rows
         _add_ranges(figures, joints.joints[lo:hi])
@@ -339,6 +345,41 @@ def _run_windows(machine, n: int, cuts: list[int], envelope, get: Callable,
         warn_past_limits(machine, diag, np.concatenate([r[3][1] for r in reports]))
     tell(counts, diag)
     return figures
+
+
+def _solved_windows(machine, n: int, bounds: list[int], get: Callable, diag: Diagnostics,
+                    tool_length: float, meta: dict, margin: int, error_map,
+                    reports: list, stuck: list) -> Iterator[tuple]:
+    """The windows between ``bounds`` (0, the seams, n) solved, linearised and (with
+    ``error_map``) compensated, in order: ``(b, s, part, joints, refined, own, wdiag)``
+    (own poses up to b-1 of the whole path; ``part`` starts at its pose s; ``refined`` maps
+    its poses into the refined path, whose rows ``own`` the window keeps; ``wdiag`` its
+    messages so far). Appends to ``reports`` and ``stuck`` (see ``_run_windows``)."""
+    from postproc.kinematics import linearize, solve_joints
+
+    prev = None
+    for k in range(len(bounds) - 1):
+        a, b = bounds[k], bounds[k + 1]
+        s = max(0, a - margin)
+        e = min(n, b + margin + 1) if b < n else n
+        part = get(s, e)
+        wdiag = diag.child()
+        joints = solve_joints(machine, part, diag=wdiag, tool_length=tool_length, prev=prev)
+        part, joints = linearize(machine, part, joints, diag=wdiag, prev=prev, index_map=True)
+        refined = joints.meta.pop("refined_index")
+        own = (int(refined[a - s]), int(refined[b - s]) if b < n else len(part))
+        bad, tip, ang, lines = joints.meta.pop("unlinearised")
+        mine = (bad >= own[0]) & (bad < own[1])
+        stuck.append((tip[mine], ang[mine], lines[mine]))
+        if b < n:  # the next window unwraps from the pose before its overlap
+            prev = _unwrapped(machine, joints)[refined[b - margin - 1 - s]].copy()
+        for key in ("solved_rows", "unwrapped"):
+            joints.meta.pop(key, None)
+        joints.meta.update(meta)
+        if error_map is not None:
+            joints = _compensated(machine, error_map, part, joints, wdiag, reports, refined,
+                                  a - s, b - s if b < n else None)
+        yield b, s, part, joints, refined, own, wdiag
 
 
 def _first_line(part):

@@ -82,3 +82,70 @@ def test_a_forked_child_makes_its_own_pool(monkeypatch):
 
 def _child_sum(rows: np.ndarray) -> int:
     return int(parallel.map_rows(lambda r: (r + 1,), rows, min_rows=10)[0].sum())
+
+
+def _made(log: list, n: int, fail_at: int | None = None):
+    """Items 0..n-1, each logged (with the thread that made it) as it is made."""
+    import threading
+
+    for i in range(n):
+        if i == fail_at:
+            raise ValueError(f"item {i} cannot be made")
+        log.append((i, threading.current_thread().name))
+        yield i
+
+
+def test_ahead_gives_the_items_in_order_made_in_a_thread_at_most_one_ahead(monkeypatch):
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    log: list = []
+    got = []
+    for item in parallel.ahead(_made(log, 6)):
+        got.append(item)
+        made = [i for i, _ in log]
+        assert made[-1] <= item + 1  # never more than one made ahead of the one held
+    assert got == list(range(6))
+    assert {name for _, name in log} == {"postproc-ahead"}
+
+
+def test_ahead_raises_the_producer_s_error_where_its_item_would_come(monkeypatch):
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    got = []
+    try:
+        for item in parallel.ahead(_made([], 5, fail_at=3)):
+            got.append(item)
+    except ValueError as err:
+        assert "item 3 cannot be made" in str(err)
+    else:
+        raise AssertionError("the producer's error was not raised")
+    assert got == [0, 1, 2]
+
+
+def test_ahead_stops_making_items_when_the_caller_stops(monkeypatch):
+    """A caller that raises (a window that does not continue the one before) waits for the
+    item being made and no further item is made: nothing runs on behind it."""
+    import threading
+
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    log: list = []
+    try:
+        for item in parallel.ahead(_made(log, 100)):
+            if item == 2:
+                raise KeyError("stop")
+    except KeyError:
+        pass
+    assert [i for i, _ in log] in ([0, 1, 2], [0, 1, 2, 3])
+    assert not any(t.name == "postproc-ahead" for t in threading.enumerate())
+
+
+def test_ahead_in_one_thread_is_the_items_themselves(monkeypatch):
+    import threading
+
+    monkeypatch.setenv("POSTPROC_THREADS", "1")
+    log: list = []
+    assert list(parallel.ahead(_made(log, 4))) == [0, 1, 2, 3]
+    assert {name for _, name in log} == {threading.current_thread().name}
+    monkeypatch.setenv("POSTPROC_THREADS", "2")
+    monkeypatch.setenv("POSTPROC_AHEAD", "0")
+    log.clear()
+    assert list(parallel.ahead(_made(log, 4))) == [0, 1, 2, 3]
+    assert {name for _, name in log} == {threading.current_thread().name}

@@ -223,3 +223,127 @@ def test_the_first_pass_envelope_is_the_whole_path_s(tmp_path, piece_bytes):
     box = first_pass(iter(pieces), machine).box
     assert np.array_equal(box[0] - r, want.lo) and np.array_equal(box[1] + [r, r, 0.0],
                                                                     want.hi)
+
+
+def _mismatch_at_window(monkeypatch, k: int) -> None:
+    """Windows from the ``k``-th on do not continue the ones before (as where the branch
+    choice looks past the margin): the run goes whole. Seams 4 poses from anything that
+    looks across poses (short test paths get many windows)."""
+    import postproc.windowed as windowed
+
+    monkeypatch.setattr(windowed, "MARGIN", 4)
+    real, calls = windowed.check_window, []
+
+    def checked(*args):
+        calls.append(1)
+        if len(calls) >= k:
+            raise WindowMismatch("the window does not continue the one before it (test)")
+        return real(*args)
+
+    monkeypatch.setattr(windowed, "check_window", checked)
+
+
+def _told_late(path: Path) -> Path:
+    """A 3-axis pass whose whole run tells a warning and a note at its end: feed moves
+    slowed (its last moves at F90000, over the profiles' feeds) and a CL arc."""
+    lines = ["LOADTL/1", "SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
+    lines += [f"GOTO/{i:.4f},{0.5 * (i % 2):.4f},0.0000" for i in range(60)]
+    lines += ["FEDRAT/MMPM,90000"]
+    lines += [f"GOTO/{60 + i:.4f},{0.5 * (i % 2):.4f},0.0000" for i in range(10)]
+    lines += ["CIRCLE/74.0,0.5,0.0,0.0,0.0,1.0,5.0", "GOTO/79.0000,0.5000,0.0000"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("machine", ["xyzac-trt", "generic-3axis"])
+def test_a_stream_posted_whole_tells_the_whole_run_s_messages(machine, tmp_path, monkeypatch):
+    """A streamed run that must go whole has told the messages of its first windows; the
+    whole run's are told too, each once: none lost (the whole run's own were dropped: the
+    slowed feeds at the path's end never reached the machinist) and none twice."""
+    from collections import Counter
+
+    from postproc.cli_support import stream_to_file
+
+    path = _told_late(tmp_path / "late.cls")
+    machine_, whole, told = whole_program(path, machine)
+    assert any("feed moves slowed" in m for m in told)
+    assert whole is not None and told
+    _mismatch_at_window(monkeypatch, 3)
+    diag = Diagnostics(quiet=True)
+    out = tmp_path / "x.nc"
+    stream_to_file(path, machine_, None, RunOptions(window=5), diag, out)
+    assert out.read_text() == whole
+    said = [m for m in diag.messages if "posted whole" not in m]
+    assert Counter(said) == Counter(told)
+    assert sum("posted whole" in m for m in diag.messages) == 1
+
+
+def test_a_windowed_run_posted_whole_tells_the_whole_run_s_messages(tmp_path, monkeypatch):
+    """The same for windows in memory (``run --window-poses`` of a file read whole): the
+    whole run's messages, none told twice."""
+    from collections import Counter
+
+    from postproc.pipeline import post_process_full
+
+    path = _told_late(tmp_path / "late.cls")
+    machine, whole, told = whole_program(path, "xyzac-trt")
+    _mismatch_at_window(monkeypatch, 3)
+    diag = Diagnostics(quiet=True)
+    got = post_process_full(path, machine, None, RunOptions(window=5), diag).program
+    assert got == whole
+    said = [m for m in diag.messages if "posted whole" not in m]
+    assert Counter(said) == Counter(told)
+
+
+def _on_a_terminal(command: list[str], env: dict) -> tuple[int, str]:
+    """(exit code, what ``command`` wrote to its stderr, a pseudo-terminal)."""
+    import os
+    import pty
+    import subprocess
+
+    main, sub = pty.openpty()
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=sub,
+                            stdin=subprocess.DEVNULL, env=env)
+    os.close(sub)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=300)
+    os.close(main)
+    return proc.returncode, b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
+    """A streamed run (``-o`` with windows) shows the poses read, then the poses written
+    of all with the time left, on a terminal; a warning of the run is printed above the
+    bar, whole on its line; a pipe or ``-q`` gets no bar. (The bar's delay is set to 0 s
+    for the test: ``POSTPROC_PROGRESS_DELAY``.)"""
+    import os
+    import subprocess
+    import sys
+
+    cl = _told_late(tmp_path / "late.cls")
+    env = dict(os.environ, POSTPROC_PROGRESS_DELAY="0")
+    command = [sys.executable, "-m", "postproc", "run", str(cl), "--machine", "generic-3axis",
+               "--window-poses", "8", "-o", str(tmp_path / "a.nc")]
+    piped = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    assert piped.returncode == 0 and "\r" not in piped.stderr and "pose/s" not in piped.stderr
+    slowed = [line for line in piped.stderr.splitlines() if "feed moves slowed" in line]
+    assert len(slowed) == 1
+    code, shown = _on_a_terminal(command, env)
+    assert code == 0, shown
+    assert "postproc: reading" in shown and "postproc: writing" in shown
+    assert "149/149" in shown and "pose/s" in shown  # (the CL arc read as points)
+    assert f"\r{slowed[0]}\r\n" in shown  # the bar cleared, the line whole
+    quiet = _on_a_terminal(command + ["-q"], env)
+    assert quiet == (0, "")
+    whole = tmp_path / "b.nc"
+    assert subprocess.run(command[:-1] + [str(whole)] + ["--window-poses", "0"],
+                          capture_output=True, env=env, timeout=300).returncode == 0
+    assert (tmp_path / "a.nc").read_bytes() == whole.read_bytes()

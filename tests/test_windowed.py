@@ -378,3 +378,33 @@ def test_a_window_s_check_error_is_the_whole_run_s(tmp_path):
             errors.append((err.where, err.message.split(" [and")[0]))
     assert len(errors) == 2 and errors[0] == errors[1]
     assert errors[0][1].startswith("program line 60 col 50 ('N590 ")
+
+
+def _micro_moves(path: Path) -> Path:
+    """A 3-axis pass of 1 mm moves where every 13th move is 0.0002 mm long (in X alone):
+    below the last digit of the program's words, such a move has no block of its own (the
+    modal writer leaves an unchanged block out)."""
+    lines = ["LOADTL/1", "SPINDL/RPM,8000,CLW", "FEDRAT/MMPM,1000"]
+    x = y = 0.0
+    for i in range(240):
+        micro = i % 13 == 12
+        x += 0.0002 if micro else 1.0
+        y = 0.5 * (i % 2) if not micro else y
+        lines.append(f"GOTO/{x:.4f},{y:.4f},0.0000")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("machine", ["generic-3axis", "hermle-c42"])
+def test_seams_are_never_at_a_move_below_the_output_resolution(tmp_path, machine):
+    """A seam is a pose whose row both windows write: a move shorter than the program's
+    last digit has none (the whole program leaves it out), and windows cut there were
+    refused ("pose ... has no motion row of its own") and the path posted whole. Such
+    moves are no seams (nor in a seam's margin): every window size gives the whole run's
+    bytes."""
+    cl = _micro_moves(tmp_path / "micro.cls")
+    for window, margin in [(3, 3), (5, 4), (7, 3), (11, 4)]:
+        whole, got, windows = _windowed(cl, machine, window, margin)
+        assert whole is not None
+        assert got is not None, (window, margin)
+        assert got == whole and windows > 5
