@@ -93,7 +93,7 @@ def run(
             result = stream_to_file(cl_file, mach, error_map, options, diag, output,
                                     follow_symlinks=follow_symlinks, progress=bar)
     else:
-        with progress.stage_bar(progress.wanted(quiet)) as on_stage:
+        with progress.stage_bar(progress.wanted(quiet), diag=diag) as on_stage:
             result = post_process_full(cl_file, mach, error_map, options, diag,
                                        on_stage=on_stage)
         write_output(result.program, output, inputs=(cl_file,), follow_symlinks=follow_symlinks)

@@ -154,7 +154,8 @@ def stream_to_file(cl_file: Path, machine, error_map, options, diag, output: Pat
             handle.truncate()
             whole = Diagnostics(quiet=True)
             result = post_process_full(Path(cl_file), machine, error_map,
-                                       replace(options, window=None), whole)
+                                       replace(options, window=None), whole,
+                                       on_stage=None if progress is None else progress.on_stage)
             diag.forward_untold(whole.messages, since)  # (the windows told some of them)
             handle.write(result.program.encode("utf-8"))
             return result

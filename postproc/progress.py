@@ -44,9 +44,10 @@ def _shape() -> dict:
 
 
 @contextmanager
-def stage_bar(enabled: bool, poses_hint: str = "") -> Iterator:
+def stage_bar(enabled: bool, poses_hint: str = "", diag=None) -> Iterator:
     """A bar over the four stages of one run; yields the ``on_stage(name)`` callback of
-    :func:`postproc.pipeline.post_process_full` (None when disabled)."""
+    :func:`postproc.pipeline.post_process_full` (None when disabled). ``diag`` (a
+    ``Diagnostics``) prints its messages above the bar meanwhile."""
     if not enabled:
         yield None
         return
@@ -65,9 +66,22 @@ def stage_bar(enabled: bool, poses_hint: str = "") -> Iterator:
             bar.update(1)  # draws once DELAY_S have passed
         seen.append(name)
 
-    try:
+    with _messages_above(bar, diag):
         yield on_stage
+
+
+@contextmanager
+def _messages_above(bar, diag) -> Iterator[None]:
+    """``diag``'s messages printed above ``bar`` (None: no diag) until the bar closes."""
+    before = None if diag is None else diag.stream
+    if diag is not None:
+        diag.stream = _Above(bar)
+    try:
+        yield
     finally:
+        if diag is not None:
+            diag.stream.flush()
+            diag.stream = before
         bar.close()
 
 
@@ -88,6 +102,12 @@ class PoseProgress:
             self.bar.set_description_str("postproc: writing", refresh=False)
             self.bar.reset(total=total)
         self.bar.update(poses - self.bar.n)
+
+    def on_stage(self, name: str) -> None:
+        """The run went whole (windows refused): its stages (``post_process_full``'s
+        ``on_stage``) in place of a count that no longer moves."""
+        self.bar.set_description_str(f"postproc: posted whole: {name}", refresh=False)
+        self.bar.reset(total=None)
 
 
 class _Above:
@@ -123,16 +143,8 @@ def pose_bar(enabled: bool, diag=None) -> Iterator:
 
     bar = tqdm(unit="pose", unit_scale=True, delay=DELAY_S, file=sys.stderr, leave=False,
                desc="postproc: reading", **_shape())
-    before = None if diag is None else diag.stream
-    if diag is not None:
-        diag.stream = _Above(bar)
-    try:
+    with _messages_above(bar, diag):
         yield PoseProgress(bar)
-    finally:
-        if diag is not None:
-            diag.stream.flush()
-            diag.stream = before
-        bar.close()
 
 
 def file_bar(enabled: bool, total: int):

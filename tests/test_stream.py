@@ -347,3 +347,43 @@ def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
     assert subprocess.run(command[:-1] + [str(whole)] + ["--window-poses", "0"],
                           capture_output=True, env=env, timeout=300).returncode == 0
     assert (tmp_path / "a.nc").read_bytes() == whole.read_bytes()
+
+
+def test_a_whole_run_prints_its_warnings_above_the_stage_bar(tmp_path):
+    """``run`` posted whole shows its stage on a terminal; a warning of the run comes on a
+    line of its own (the bar cleared first), as on a pipe."""
+    import os
+    import subprocess
+    import sys
+
+    cl = _told_late(tmp_path / "late.cls")
+    env = dict(os.environ, POSTPROC_PROGRESS_DELAY="0")
+    command = [sys.executable, "-m", "postproc", "run", str(cl), "--machine", "generic-3axis",
+               "-o", str(tmp_path / "a.nc")]
+    piped = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    slowed = [line for line in piped.stderr.splitlines() if "feed moves slowed" in line]
+    assert piped.returncode == 0 and len(slowed) == 1 and "\r" not in piped.stderr
+    code, shown = _on_a_terminal(command, env)
+    assert code == 0, shown
+    assert "postproc: emit" in shown and "stages" in shown
+    assert f"\r{slowed[0]}\r\n" in shown
+
+
+def test_a_stream_posted_whole_shows_the_whole_run_s_stages(tmp_path):
+    """Where the windows are refused, the bar shows the whole run's stages instead of a
+    count of poses that no longer moves."""
+    import os
+    import sys
+
+    cl = _told_late(tmp_path / "late.cls")
+    code = ("import sys\nimport postproc.windowed as w\nw.MARGIN = 4\n"
+            "def refused(*a, **k):\n    raise w.WindowMismatch('refused (test)')\n"
+            "w.check_window = refused\n"
+            "from postproc.cli import app; sys.argv = ['postproc'] + sys.argv[1:]; app()")
+    env = dict(os.environ, POSTPROC_PROGRESS_DELAY="0")
+    status, shown = _on_a_terminal(
+        [sys.executable, "-c", code, "run", str(cl), "--machine", "generic-3axis",
+         "--window-poses", "8", "-o", str(tmp_path / "a.nc")], env)
+    assert status == 0, shown
+    assert "posted whole (refused (test))" in shown
+    assert "postproc: posted whole: emit" in shown

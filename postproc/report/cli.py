@@ -71,7 +71,7 @@ def report(
         write_target_check(output, (cl_file,), follow_symlinks)
     mach, error_map = load_setup(machine, options)
     diag = Diagnostics(quiet=quiet)
-    with progress.stage_bar(progress.wanted(quiet)) as on_stage:
+    with progress.stage_bar(progress.wanted(quiet), diag=diag) as on_stage:
         data = build_report_data(cl_file, mach, error_map, options, diag=diag,
                                  settings=settings, on_stage=on_stage)
     write_output(report_html(data), output, inputs=(cl_file,),
