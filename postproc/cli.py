@@ -89,7 +89,7 @@ def run(
     diag = Diagnostics(quiet=quiet)
     options = streamed_options(cl_file, options, error_map, output)
     if options.window and output is not None and streamable(options, error_map):
-        with progress.pose_bar(progress.wanted(quiet), diag) as bar:
+        with progress.pose_bar(progress.wanted(quiet), diag, progress.size_of(cl_file)) as bar:
             result = stream_to_file(cl_file, mach, error_map, options, diag, output,
                                     follow_symlinks=follow_symlinks, progress=bar)
     else:

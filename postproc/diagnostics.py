@@ -62,6 +62,7 @@ class Diagnostics:
     quiet: bool = False
     messages: list[str] = field(default_factory=list)
     _once: dict[str, int] = field(default_factory=dict)
+    _live: Diagnostics | None = field(default=None, repr=False)  # a buffer's: told now
 
     def _emit(self, kind: str, message: str, where: Location | None) -> None:
         head = f"{where.prefix()}: " if where else ""
@@ -97,8 +98,17 @@ class Diagnostics:
 
     def buffer(self) -> Diagnostics:
         """A quiet Diagnostics for an attempt whose messages are told only if it succeeds
-        (:meth:`take`); its ``warn_once`` keys start as a copy of this one's."""
-        return Diagnostics(quiet=True, _once=dict(self._once))
+        (:meth:`take`); its ``warn_once`` keys start as a copy of this one's, and what it
+        is told with :meth:`note_now` goes to this one at once."""
+        return Diagnostics(quiet=True, _once=dict(self._once), _live=self)
+
+    def note_now(self, message: str, where: Location | None = None) -> None:
+        """A note the user must see when it is made, also from a :meth:`buffer` (that
+        something is about to take long: the kernel's compilation)."""
+        if self._live is not None:
+            self._live.note_now(message, where)
+        else:
+            self.note(message, where)
 
     def take(self, buffer: Diagnostics) -> None:
         """Tell what a :meth:`buffer` collected, and keep its ``warn_once`` keys."""

@@ -21,6 +21,14 @@ def _delay() -> float:
 DELAY_S = _delay()
 
 
+def size_of(path) -> int | None:
+    """The bytes of the file at ``path`` (None: it cannot be told; the reader says why)."""
+    try:
+        return os.stat(path).st_size
+    except OSError:
+        return None
+
+
 def wanted(quiet: bool) -> bool:
     """Progress is shown on a terminal stderr, never with ``-q``."""
     if quiet:
@@ -86,20 +94,23 @@ def _messages_above(bar, diag) -> Iterator[None]:
 
 
 class PoseProgress:
-    """What a streamed run tells its bar: the poses its first pass has read, then the
-    poses its windows have written of all."""
+    """What a streamed run tells its bar: the bytes of the file its first pass has read,
+    then the poses its windows have written of all (each with its rate and time left)."""
 
     def __init__(self, bar) -> None:
         self.bar = bar
         self.writing = False
 
-    def read(self, poses: int) -> None:
-        self.bar.update(poses - self.bar.n)
+    def read(self, done: int, size: int) -> None:
+        if self.bar.total != size:  # (a file that changed since the bar was made)
+            self.bar.total = size
+        self.bar.update(done - self.bar.n)
 
     def wrote(self, poses: int, total: int) -> None:
-        if not self.writing:  # the second pass: a bar with an end and a time left
+        if not self.writing:  # the second pass: poses, not bytes
             self.writing = True
             self.bar.set_description_str("postproc: writing", refresh=False)
+            self.bar.unit, self.bar.unit_divisor = "pose", 1000
             self.bar.reset(total=total)
         self.bar.update(poses - self.bar.n)
 
@@ -132,17 +143,18 @@ class _Above:
 
 
 @contextmanager
-def pose_bar(enabled: bool, diag=None) -> Iterator:
-    """A bar over a streamed run's poses (:class:`PoseProgress`; None when disabled): the
-    poses read, with their rate, then the poses written of all, with the time left.
-    ``diag`` (a ``Diagnostics``) prints its messages above the bar meanwhile."""
+def pose_bar(enabled: bool, diag=None, size: int | None = None) -> Iterator:
+    """A bar over a streamed run (:class:`PoseProgress`; None when disabled): the file's
+    bytes read, then the poses written of all, each with its rate and the time left.
+    ``diag`` (a ``Diagnostics``) prints its messages above the bar meanwhile; ``size``:
+    the CL file's bytes."""
     if not enabled:
         yield None
         return
     from tqdm import tqdm
 
-    bar = tqdm(unit="pose", unit_scale=True, delay=DELAY_S, file=sys.stderr, leave=False,
-               desc="postproc: reading", **_shape())
+    bar = tqdm(total=size, unit="B", unit_scale=True, unit_divisor=1024, delay=DELAY_S,
+               file=sys.stderr, leave=False, desc="postproc: reading", **_shape())
     with _messages_above(bar, diag):
         yield PoseProgress(bar)
 

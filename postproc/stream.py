@@ -44,12 +44,10 @@ class PathFacts:
 KEEP_BYTES = 256 << 20  # the first pass keeps the pieces up to this many bytes of arrays
 
 
-def first_pass(pieces, machine, keep: list | None = None,
-               read: Callable[[int], None] | None = None) -> PathFacts:
+def first_pass(pieces, machine, keep: list | None = None) -> PathFacts:
     """:class:`PathFacts` of the toolpath ``pieces`` (``toolpath_pieces``); ``keep``: a
     list the pieces are put into while their arrays take at most KEEP_BYTES (emptied
-    and set to None-like ``[None]`` beyond: the second pass reads the file again);
-    ``read(poses)``: told the poses read so far after each piece (progress)."""
+    and set to None-like ``[None]`` beyond: the second pass reads the file again)."""
     from postproc.emit.verify import safe_envelope
     from postproc.kinematics.inverse import rotary_geometry, rotary_solutions
     from postproc.windowed import plain_moves, unbridged, without_events_and_arcs
@@ -95,8 +93,6 @@ def first_pass(pieces, machine, keep: list | None = None,
         before = (piece.positions[-1].copy(), piece.axes[-1].copy(), int(piece.kinds[-1]),
                   int(piece.lines[-1]), float(piece.feeds[-1]))
         n += m
-        if read is not None:
-            read(n)
     flags = np.concatenate(plain) if plain else np.zeros(0, bool)
     sing = np.concatenate(singular) if singular else None
     if sing is not None:
@@ -180,8 +176,9 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
     """Post the CL file ``path`` window by window (the two passes of the module doc),
     passing the program's text to ``write``. ``tool_lengths(skeleton) -> (lengths,
     length)``: the pipeline's tool lengths of the path; ``meta``: the joints' meta of the
-    pipeline (``tool_lengths`` is set here); ``progress``: told the poses read
-    (``read(poses)``) and written (``wrote(poses, total)``), or None. Returns the
+    pipeline (``tool_lengths`` is set here); ``progress``: told the bytes the first pass
+    has read (``read(done, size)``) and the poses written (``wrote(poses, total)``), or
+    None. Returns the
     skeleton toolpath (every event) and the figures of ``windowed.run_windows`` (with
     ``n``, the CL points)."""
     from postproc.emit.check import check_toolpath
@@ -192,8 +189,9 @@ def stream_program(path: Path, machine, *, read_options: dict, diag: Diagnostics
 
     extra = {} if piece_bytes is None else {"piece_bytes": piece_bytes}
     kept: list = []
-    facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra), machine,
-                       kept, None if progress is None else progress.read)
+    told = {} if progress is None else {"on_bytes": progress.read}
+    facts = first_pass(toolpath_pieces(path, diag=diag, **read_options, **extra, **told),
+                       machine, kept)
     skeleton = with_default_tool(facts.skeleton, tool)
     check_toolpath(skeleton, machine)
     lengths, length = tool_lengths(skeleton)

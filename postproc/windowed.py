@@ -260,7 +260,7 @@ def run_windows(machine, n: int, cuts: list[int], envelope, get: Callable, *,
         if error_map is not None:
             from postproc.compensate import jitnewton
 
-            sizes.enter_context(jitnewton.run_size(n, announce=diag.note))
+            sizes.enter_context(jitnewton.run_size(n, announce=diag.note_now))
         return _run_windows(*args)
 
 

@@ -320,8 +320,8 @@ def _on_a_terminal(command: list[str], env: dict) -> tuple[int, str]:
 
 
 def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
-    """A streamed run (``-o`` with windows) shows the poses read, then the poses written
-    of all with the time left, on a terminal; a warning of the run is printed above the
+    """A streamed run (``-o`` with windows) shows the file's bytes read, then the poses
+    written of all with the time left, on a terminal; a warning of the run is printed above the
     bar, whole on its line; a pipe or ``-q`` gets no bar. (The bar's delay is set to 0 s
     for the test: ``POSTPROC_PROGRESS_DELAY``.)"""
     import os
@@ -340,6 +340,7 @@ def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
     assert code == 0, shown
     assert "postproc: reading" in shown and "postproc: writing" in shown
     assert "149/149" in shown and "pose/s" in shown  # (the CL arc read as points)
+    assert f"/{cl.stat().st_size / 1024:.2f}k [" in shown  # the first pass: of the bytes
     assert f"\r{slowed[0]}\r\n" in shown  # the bar cleared, the line whole
     quiet = _on_a_terminal(command + ["-q"], env)
     assert quiet == (0, "")

@@ -408,3 +408,35 @@ def test_seams_are_never_at_a_move_below_the_output_resolution(tmp_path, machine
         assert whole is not None
         assert got is not None, (window, margin)
         assert got == whole and windows > 5
+
+
+def test_a_windowed_run_says_at_once_that_the_kernel_compiles(tmp_path, monkeypatch):
+    """A windowed run in memory tells its messages when its windows are done (where they
+    are refused the whole run's are told instead); the note that the compensation kernel
+    is about to compile is told when it is made, before the first window is solved (the
+    run is silent for as long as the compilation takes)."""
+    import io
+
+    import postproc.compensate.jitnewton as jitnewton
+    import postproc.windowed as windowed
+
+    errors = tmp_path / "map.csv"
+    assert run_cli("errors", "synth", "--machine", "xyzac-trt", "--seed", "5", "-o",
+                   str(errors)).returncode == 0
+    options = RunOptions(errors=errors, tool_length=120.0, window=6)
+    machine, error_map = load_setup("xyzac-trt", options)
+    monkeypatch.setattr(jitnewton, "kernel_ready", lambda: False)
+    monkeypatch.setattr(jitnewton, "available", lambda: True)
+    printed = io.StringIO()
+    seen: list[str] = []
+    real = windowed._solved_windows
+
+    def solved(*args, **kwargs):
+        seen.append(printed.getvalue())  # what the user saw as the first window starts
+        yield from real(*args, **kwargs)
+
+    monkeypatch.setattr(windowed, "_solved_windows", solved)
+    diag = Diagnostics(stream=printed)
+    post_process_full(SAMPLES / "cone-frustum-5axis.cls", machine, error_map, options, diag)
+    assert "compiling the compensation kernel" in seen[0]
+    assert sum("compiling the compensation kernel" in m for m in diag.messages) == 1

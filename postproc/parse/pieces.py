@@ -17,6 +17,7 @@ from __future__ import annotations
 import codecs
 import gc
 import re
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -149,12 +150,14 @@ _MOVE_FIELDS = ("positions", "axes", "feeds", "kinds", "lines")
 def toolpath_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
                     arc_convention: str | None = None, normalize_axes: bool = False,
                     chord_tolerance: float = 0.001, msys: str = "first",
-                    require_motion: bool = True, piece_bytes: int = rd.PIECE_BYTES):
+                    require_motion: bool = True, piece_bytes: int = rd.PIECE_BYTES,
+                    on_bytes: Callable[[int, int], None] | None = None):
     """The toolpath of ``path`` as it is read, piece by piece: Toolpaths of the moves of
     each piece, whose events and arcs (those the piece's lines made) keep the indices of
     the whole path; the pieces joined are ``read_toolpath``'s toolpath (at least one
     piece). Raises UserError as ``read_toolpath`` does (a file without moves, with
-    ``require_motion``: after its last piece)."""
+    ``require_motion``: after its last piece). ``on_bytes(read, size)``: told the bytes
+    read so far and the file's size after each piece (progress)."""
     source = str(path)
     rd.check_options(policy, arc_convention, chord_tolerance, msys)
     try:
@@ -188,13 +191,17 @@ def toolpath_pieces(path: Path, *, diag: Diagnostics, policy: str = "default",
             interp.check_complete()
             return interp.finish(source)
 
+        done = 0
         for data in _blocks(path, piece_bytes, continued=True):
             base = len(reader.lines)
+            done += len(data)
             lines = rd.split_lines(data.decode(encoding))
             del data
             reader.lines = PieceLines(lines, base) if base else lines
             reader.base = base
             got = _quietly(reader, read_piece)
+            if on_bytes is not None:
+                on_bytes(done, size)
             if got is not None:
                 yield piece(got)
         last = _quietly(reader, read_end)
