@@ -97,3 +97,25 @@ def drilled_plate(path: Path, second_tool: bool = False) -> Path:
     lines += ["COOLNT/OFF", "SPINDL/OFF", "END", "FINI"]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def on_a_terminal(command: list[str], env: dict | None = None) -> tuple[int, str]:
+    """(exit code, what ``command`` wrote to its stderr, a pseudo-terminal)."""
+    import pty
+
+    main, sub = pty.openpty()
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=sub,
+                            stdin=subprocess.DEVNULL, env=env)
+    os.close(sub)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=300)
+    os.close(main)
+    return proc.returncode, b"".join(chunks).decode("utf-8", "replace")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import CORPUS, REPO, SAMPLES, run_cli
+from helpers import CORPUS, REPO, SAMPLES, on_a_terminal, run_cli
 
 CORPUS_2 = CORPUS.parent / "cl-2"
 SAMPLE_FILES = sorted(SAMPLES.glob("*.cls"))
@@ -262,8 +262,6 @@ def test_globs_bad_files_and_unmatched_patterns(tmp_path: Path):
 
 def test_progress_only_on_a_terminal(tmp_path: Path):
     """A pty gets the bar (files, rate); a pipe never does."""
-    import pty
-
     inputs = tmp_path / "in"
     inputs.mkdir()
     for i in range(4):
@@ -276,21 +274,6 @@ def test_progress_only_on_a_terminal(tmp_path: Path):
     piped = subprocess.run(command("out"), capture_output=True, text=True, timeout=300)
     assert piped.returncode == 0, piped.stderr
     assert "\r" not in piped.stderr and "file/s" not in piped.stderr
-    main, sub = pty.openpty()
-    proc = subprocess.Popen(command("o2"), stdout=subprocess.DEVNULL, stderr=sub,
-                            stdin=subprocess.DEVNULL)
-    os.close(sub)
-    chunks = []
-    while True:
-        try:
-            data = os.read(main, 4096)
-        except OSError:
-            break
-        if not data:
-            break
-        chunks.append(data)
-    proc.wait(timeout=300)
-    os.close(main)
-    shown = b"".join(chunks).decode("utf-8", "replace")
-    assert proc.returncode == 0, shown
+    code, shown = on_a_terminal(command("o2"))
+    assert code == 0, shown
     assert "postproc batch" in shown and "/4" in shown and "file" in shown

@@ -19,6 +19,7 @@ from helpers import (
     drilled_plate,
     every_corpus_file,
     need_corpus,
+    on_a_terminal,
     run_cli,
     whole_program,
 )
@@ -295,30 +296,6 @@ def test_a_windowed_run_posted_whole_tells_the_whole_run_s_messages(tmp_path, mo
     assert Counter(said) == Counter(told)
 
 
-def _on_a_terminal(command: list[str], env: dict) -> tuple[int, str]:
-    """(exit code, what ``command`` wrote to its stderr, a pseudo-terminal)."""
-    import os
-    import pty
-    import subprocess
-
-    main, sub = pty.openpty()
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=sub,
-                            stdin=subprocess.DEVNULL, env=env)
-    os.close(sub)
-    chunks = []
-    while True:
-        try:
-            data = os.read(main, 4096)
-        except OSError:
-            break
-        if not data:
-            break
-        chunks.append(data)
-    proc.wait(timeout=300)
-    os.close(main)
-    return proc.returncode, b"".join(chunks).decode("utf-8", "replace")
-
-
 def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
     """A streamed run (``-o`` with windows) shows the file's bytes read, then the poses
     written of all with the time left, on a terminal; a warning of the run is printed above the
@@ -336,13 +313,13 @@ def test_a_streamed_run_shows_its_progress_on_a_terminal_only(tmp_path):
     assert piped.returncode == 0 and "\r" not in piped.stderr and "pose/s" not in piped.stderr
     slowed = [line for line in piped.stderr.splitlines() if "feed moves slowed" in line]
     assert len(slowed) == 1
-    code, shown = _on_a_terminal(command, env)
+    code, shown = on_a_terminal(command, env)
     assert code == 0, shown
     assert "postproc: reading" in shown and "postproc: writing" in shown
     assert "149/149" in shown and "pose/s" in shown  # (the CL arc read as points)
     assert f"/{cl.stat().st_size / 1024:.2f}k [" in shown  # the first pass: of the bytes
     assert f"\r{slowed[0]}\r\n" in shown  # the bar cleared, the line whole
-    quiet = _on_a_terminal(command + ["-q"], env)
+    quiet = on_a_terminal(command + ["-q"], env)
     assert quiet == (0, "")
     whole = tmp_path / "b.nc"
     assert subprocess.run(command[:-1] + [str(whole)] + ["--window-poses", "0"],
@@ -364,7 +341,7 @@ def test_a_whole_run_prints_its_warnings_above_the_stage_bar(tmp_path):
     piped = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
     slowed = [line for line in piped.stderr.splitlines() if "feed moves slowed" in line]
     assert piped.returncode == 0 and len(slowed) == 1 and "\r" not in piped.stderr
-    code, shown = _on_a_terminal(command, env)
+    code, shown = on_a_terminal(command, env)
     assert code == 0, shown
     assert "postproc: emit" in shown and "stages" in shown
     assert f"\r{slowed[0]}\r\n" in shown
@@ -382,7 +359,7 @@ def test_a_stream_posted_whole_shows_the_whole_run_s_stages(tmp_path):
             "w.check_window = refused\n"
             "from postproc.cli import app; sys.argv = ['postproc'] + sys.argv[1:]; app()")
     env = dict(os.environ, POSTPROC_PROGRESS_DELAY="0")
-    status, shown = _on_a_terminal(
+    status, shown = on_a_terminal(
         [sys.executable, "-c", code, "run", str(cl), "--machine", "generic-3axis",
          "--window-poses", "8", "-o", str(tmp_path / "a.nc")], env)
     assert status == 0, shown
